@@ -1,0 +1,1 @@
+"""The Blender layer: the only package (with ``ui``) that imports ``bpy``."""
