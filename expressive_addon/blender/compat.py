@@ -1,0 +1,191 @@
+"""Every difference between Blender 4.5 LTS and 5.x lives here.
+
+Other modules ask this one for engine ids, the compositor tree and bundled
+modules; none of them tests ``bpy.app.version`` itself.
+"""
+
+import os
+import sys
+
+import bpy
+
+VERSION = tuple(bpy.app.version)
+IS_5 = VERSION >= (5, 0, 0)
+
+#: Render engine id of EEVEE on this Blender line.
+EEVEE = "BLENDER_EEVEE" if IS_5 else "BLENDER_EEVEE_NEXT"
+CYCLES = "CYCLES"
+WORKBENCH = "BLENDER_WORKBENCH"
+
+#: Engines the pass export can drive.
+SUPPORTED_ENGINES = (EEVEE, CYCLES)
+
+
+def engine_label(engine_id):
+    return {EEVEE: "EEVEE", CYCLES: "Cycles", WORKBENCH: "Workbench"}.get(engine_id, engine_id)
+
+
+def normalise_engine(name):
+    """Map 'EEVEE', 'BLENDER_EEVEE', 'BLENDER_EEVEE_NEXT' or 'CYCLES' to this line's id."""
+    key = str(name).upper()
+    if key in ("EEVEE", "BLENDER_EEVEE", "BLENDER_EEVEE_NEXT"):
+        return EEVEE
+    if key == "CYCLES":
+        return CYCLES
+    if key in ("WORKBENCH", "BLENDER_WORKBENCH"):
+        return WORKBENCH
+    return str(name)
+
+
+def set_multilayer_exr(image_settings):
+    """Float32 multilayer OpenEXR output (one file holds every pass)."""
+    if IS_5:
+        image_settings.media_type = 'MULTI_LAYER_IMAGE'
+    image_settings.file_format = 'OPEN_EXR_MULTILAYER'
+    image_settings.color_depth = '32'
+    image_settings.exr_codec = 'ZIP'
+
+
+def set_eevee_samples(scene, samples):
+    scene.eevee.taa_render_samples = int(samples)
+
+
+# --------------------------------------------------------------------------
+# Bundled Python modules (OpenImageIO, oslquery)
+
+def bundled_site_packages():
+    """The site-packages folder inside Blender's own Python.
+
+    Inside a full Blender it is already on ``sys.path``; under the PyPI bpy
+    module it sits inside the bpy package, off ``sys.path``.
+    """
+    scripts = bpy.utils.system_resource('SCRIPTS')
+    lib = os.path.normpath(os.path.join(scripts, os.pardir, "python", "lib"))
+    tag = "python%d.%d" % sys.version_info[:2]
+    for cand in (os.path.join(lib, tag, "site-packages"), os.path.join(lib, "site-packages")):
+        if os.path.isdir(cand):
+            return cand
+    return None
+
+
+def ensure_bundled_modules():
+    """Make ``OpenImageIO`` and ``oslquery`` importable. Returns the folder added, or None."""
+    path = bundled_site_packages()
+    if path and path not in sys.path:
+        # Appended, not prepended: the user's own packages keep priority.
+        sys.path.append(path)
+        return path
+    return None
+
+
+def import_oiio():
+    """Import Blender's bundled OpenImageIO, with a clear error when it is missing."""
+    try:
+        import OpenImageIO as oiio  # noqa: N813
+    except ImportError:
+        ensure_bundled_modules()
+        try:
+            import OpenImageIO as oiio  # noqa: N813
+        except ImportError as exc:
+            raise RuntimeError(
+                "OpenImageIO, which Blender bundles, could not be imported "
+                "(looked in %r): %s" % (bundled_site_packages(), exc)) from exc
+    return oiio
+
+
+# --------------------------------------------------------------------------
+# Compositor
+
+def compositor_tree(scene):
+    """The scene's compositor node tree, or None when it has none."""
+    if IS_5:
+        return scene.compositing_node_group
+    return scene.node_tree if scene.use_nodes else None
+
+
+def compositor_state(scene):
+    """What must be put back after a temporary compositor."""
+    if IS_5:
+        return {"group": scene.compositing_node_group}
+    return {"use_nodes": scene.use_nodes}
+
+
+def new_compositor_tree(scene, name):
+    """Give ``scene`` a fresh, empty compositor tree and return (tree, output_socket_owner).
+
+    On 4.5 the scene owns one tree; callers must have saved it beforehand
+    (we never modify the user's tree: see ``passes``). On 5.x a new node group
+    is created and assigned. The returned ``output`` node takes the final image
+    on its first input.
+    """
+    if IS_5:
+        tree = bpy.data.node_groups.new(name, 'CompositorNodeTree')
+        tree.interface.new_socket("Image", in_out='OUTPUT', socket_type='NodeSocketColor')
+        out = tree.nodes.new('NodeGroupOutput')
+        scene.compositing_node_group = tree
+        return tree, out
+    scene.use_nodes = True
+    tree = scene.node_tree
+    tree.nodes.clear()
+    out = tree.nodes.new('CompositorNodeComposite')
+    return tree, out
+
+
+def restore_compositor(scene, state, temp_tree):
+    if IS_5:
+        scene.compositing_node_group = state["group"]
+        if temp_tree is not None and temp_tree.name in bpy.data.node_groups:
+            bpy.data.node_groups.remove(temp_tree)
+    else:
+        scene.use_nodes = state["use_nodes"]
+
+
+def use_compositor_for_render(scene, enable=True):
+    """Whether the final render runs the compositor (post-processing toggle)."""
+    scene.render.use_compositing = enable
+
+
+# --------------------------------------------------------------------------
+# Node trees of materials and worlds
+
+def ensure_node_tree(idblock):
+    """The shader node tree of a material, world or light, creating it if needed.
+
+    On 4.5 a new material or world has no tree until ``use_nodes`` is set; on
+    5.x the tree always exists and ``use_nodes`` is deprecated (removal in 6.0),
+    so it is only touched when there is no tree yet.
+    """
+    if idblock.node_tree is None:
+        idblock.use_nodes = True
+    return idblock.node_tree
+
+
+# --------------------------------------------------------------------------
+# Animation: F-curves of an ID's action
+
+def action_fcurves(idblock):
+    """The F-curves animating ``idblock`` (an object, a shape-key block, ...).
+
+    4.5 still offers the legacy ``action.fcurves``; 5.x only has layered actions,
+    whose curves sit in the channelbag of the slot the ID uses.
+    Returns a list (empty when the ID has no action).
+    """
+    ad = idblock.animation_data
+    if ad is None or ad.action is None:
+        return []
+    if IS_5:
+        from bpy_extras import anim_utils
+        bag = anim_utils.action_get_channelbag_for_slot(ad.action, ad.action_slot)
+        return list(bag.fcurves) if bag is not None else []
+    return list(ad.action.fcurves)
+
+
+def set_keyframe_interpolation(idblock, interpolation='LINEAR'):
+    """Set every keyframe of ``idblock``'s action to ``interpolation``. Returns the count."""
+    n = 0
+    for fc in action_fcurves(idblock):
+        for kp in fc.keyframe_points:
+            kp.interpolation = interpolation
+            n += 1
+        fc.update()
+    return n

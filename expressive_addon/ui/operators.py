@@ -1,0 +1,140 @@
+"""Operators of the extension."""
+
+import bpy
+
+from ..blender import export, passes
+
+
+def _export_args(scene):
+    st = scene.expressive
+    engine = None if st.engine == 'SCENE' else st.engine
+    samples = st.samples or None
+    return engine, samples
+
+
+class EXPRESSIVE_OT_export_passes(bpy.types.Operator):
+    """Render camera-space normal, depth, beauty and object-index passes into multilayer EXR files"""
+    bl_idname = "expressive.export_passes"
+    bl_label = "Export Passes"
+    bl_options = {'REGISTER'}
+
+    _timer = None
+
+    @classmethod
+    def poll(cls, context):
+        if context.scene is None or context.scene.camera is None:
+            cls.poll_message_set("The scene needs an active camera")
+            return False
+        return True
+
+    # -- shared set-up ---------------------------------------------------
+    def _prepare(self, context):
+        scene = context.scene
+        st = scene.expressive
+        engine, samples = _export_args(scene)
+        passes.check_scene(scene, engine)
+        folder = export.resolve_folder(st.output_dir)
+        export.check_writable(folder)
+        self._scene = scene
+        self._folder = folder
+        self._frames = export.frame_list(scene, st.frames)
+        self._engine, self._samples, self._overwrite = engine, samples, st.overwrite
+        self._written, self._skipped, self._warnings = [], [], []
+        self._i = 0
+
+    def _step(self, context):
+        """Export one frame; returns False when all are done."""
+        frame = self._frames[self._i]
+        w, s, warn = export.export_frames(
+            self._scene, [frame], self._folder, engine=self._engine, samples=self._samples,
+            overwrite=self._overwrite)
+        self._written += w
+        self._skipped += s
+        self._warnings += warn
+        self._i += 1
+        context.window_manager.progress_update(self._i)
+        return self._i < len(self._frames)
+
+    def _finish(self, context, cancelled=False):
+        wm = context.window_manager
+        wm.progress_end()
+        for msg in self._warnings:
+            self.report({'WARNING'}, msg)
+        msg = "Wrote %d frame(s) of passes to %s" % (len(self._written), self._folder)
+        if self._skipped:
+            msg += "; kept %d existing file(s) (enable Overwrite to replace them)" % len(self._skipped)
+        if cancelled:
+            msg = "Cancelled after %d of %d frame(s); finished frames kept. " % (
+                self._i, len(self._frames)) + msg
+        self.report({'WARNING'} if cancelled else {'INFO'}, msg)
+
+    def _fail(self, context, exc):
+        context.window_manager.progress_end()
+        self.report({'ERROR'}, str(exc))
+        return {'CANCELLED'}
+
+    # -- entry points ----------------------------------------------------
+    def execute(self, context):
+        try:
+            self._prepare(context)
+        except (ValueError, OSError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        context.window_manager.progress_begin(0, len(self._frames))
+        try:
+            while self._step(context):
+                pass
+        except (ValueError, OSError, RuntimeError) as exc:
+            return self._fail(context, exc)
+        self._finish(context)
+        return {'FINISHED'}
+
+    def invoke(self, context, event):
+        if context.window is None:
+            return self.execute(context)
+        try:
+            self._prepare(context)
+        except (ValueError, OSError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        wm = context.window_manager
+        wm.progress_begin(0, len(self._frames))
+        self._timer = wm.event_timer_add(0.05, window=context.window)
+        wm.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    def modal(self, context, event):
+        if event.type == 'ESC':
+            self._stop_timer(context)
+            self._finish(context, cancelled=True)
+            return {'CANCELLED'}
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'}
+        try:
+            more = self._step(context)
+        except (ValueError, OSError, RuntimeError) as exc:
+            self._stop_timer(context)
+            return self._fail(context, exc)
+        if more:
+            return {'RUNNING_MODAL'}
+        self._stop_timer(context)
+        self._finish(context)
+        return {'FINISHED'}
+
+    def _stop_timer(self, context):
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            self._timer = None
+
+
+CLASSES = (EXPRESSIVE_OT_export_passes,)
+
+
+def register():
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+
+
+def unregister():
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)

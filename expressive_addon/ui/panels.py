@@ -1,0 +1,49 @@
+"""The "Expressive" panel in Render properties."""
+
+import bpy
+
+
+class EXPRESSIVE_PT_main(bpy.types.Panel):
+    bl_label = "Expressive"
+    bl_idname = "EXPRESSIVE_PT_main"
+    bl_space_type = 'PROPERTIES'
+    bl_region_type = 'WINDOW'
+    bl_context = "render"
+
+    def draw(self, context):
+        layout = self.layout
+        if context.scene.camera is None:
+            layout.label(text="The scene has no active camera", icon='ERROR')
+
+
+class EXPRESSIVE_PT_output(bpy.types.Panel):
+    bl_label = "Passes"
+    bl_idname = "EXPRESSIVE_PT_output"
+    bl_parent_id = "EXPRESSIVE_PT_main"
+    bl_space_type = 'PROPERTIES'
+    bl_region_type = 'WINDOW'
+    bl_context = "render"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        st = context.scene.expressive
+        layout.prop(st, "output_dir")
+        layout.prop(st, "frames")
+        layout.prop(st, "engine")
+        layout.prop(st, "samples")
+        layout.prop(st, "overwrite")
+        layout.operator("expressive.export_passes", icon='RENDER_ANIMATION')
+
+
+CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_output)
+
+
+def register():
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+
+
+def unregister():
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)
