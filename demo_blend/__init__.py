@@ -1,0 +1,1 @@
+"""Deterministic builders of the demo scenes; the .blend files they write are not tracked."""
