@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Set everything up and run the main job: build the demo scenes and render the
 # gallery of styles into out/ (or the folder given with --out).
-# Usage: tools/demo.sh [--out DIR] [--percentage N] [--samples N] [--engine CYCLES|EEVEE] [--only a,b]
+# Usage: tools/demo.sh [--out DIR] [--percentage N] [--samples N] [--engine CYCLES|EEVEE] [--only a,b]  (--help lists them)
 # BLENDER_LINE=4.5 runs it on the 4.5 LTS line instead of 5.2.
 set -euo pipefail
 ROOT="$(cd "$(dirname "$0")/.." && pwd)"
