@@ -5,7 +5,7 @@ import tempfile
 
 import bpy
 
-from . import exr, passes
+from . import descriptor_frames, exr, passes
 
 
 class ExportCancelled(Exception):
@@ -49,7 +49,8 @@ def frame_list(scene, mode="CURRENT", start=None, end=None, step=None):
 
 
 def export_frames(scene, frames, folder, *, prefix="passes", engine=None, samples=None,
-                  resolution_percentage=None, overwrite=False, progress=None, cancelled=None):
+                  resolution_percentage=None, overwrite=False, descriptor=None, progress=None,
+                  cancelled=None):
     """Render each frame's passes and write ``<folder>/<prefix>.<frame>.exr``.
 
     Everything is checked before the first render (camera, engine, folder), so
@@ -57,6 +58,8 @@ def export_frames(scene, frames, folder, *, prefix="passes", engine=None, sample
     frame; ``cancelled()`` is polled before each frame and stops the export
     with :class:`ExportCancelled`; frames already written are kept (each file
     appears atomically). Existing files are skipped unless ``overwrite``.
+    ``descriptor``: a :class:`descriptor_frames.DescriptorSettings` to add the
+    descriptor of each frame as EXR AOVs.
     Returns ``(written, skipped, warnings)``, lists of paths and messages.
     """
     passes.check_scene(scene, engine, resolution_percentage=resolution_percentage)
@@ -71,7 +74,8 @@ def export_frames(scene, frames, folder, *, prefix="passes", engine=None, sample
         else:
             p = passes.render_passes(scene, frame, engine=engine, samples=samples,
                                      resolution_percentage=resolution_percentage)
-            written.append(p.save(path))
+            extra, meta = (None, None) if descriptor is None else descriptor_frames.aov_layers(p, descriptor)
+            written.append(p.save(path, extra, meta))
             warnings.extend(p.warnings)
         if progress is not None:
             progress(i + 1, len(frames), frame)

@@ -116,8 +116,16 @@ class Passes:
                 "engine": self.engine, "object_names": list(self.object_names),
                 "warnings": list(self.warnings), "format": "expressive-passes-1"}
 
-    def save(self, path):
-        return exr.write_layers(path, self.layers(), self.metadata())
+    def save(self, path, extra_layers=None, extra_metadata=None):
+        """Write the passes (and e.g. descriptor AOVs in ``extra_layers``) as one EXR."""
+        layers = self.layers()
+        meta = self.metadata()
+        for name in extra_layers or {}:
+            if name in layers:
+                raise ValueError("extra layer %r would replace a pass" % name)
+        layers.update(extra_layers or {})
+        meta.update(extra_metadata or {})
+        return exr.write_layers(path, layers, meta)
 
     @classmethod
     def load(cls, path):

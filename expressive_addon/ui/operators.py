@@ -2,7 +2,9 @@
 
 import bpy
 
-from ..blender import export, passes
+import time
+
+from ..blender import descriptor_frames, export, passes
 
 
 def _export_args(scene):
@@ -39,6 +41,8 @@ class EXPRESSIVE_OT_export_passes(bpy.types.Operator):
         self._folder = folder
         self._frames = export.frame_list(scene, st.frames)
         self._engine, self._samples, self._overwrite = engine, samples, st.overwrite
+        self._descriptor = (descriptor_frames.DescriptorSettings.from_scene(scene)
+                            if st.export_descriptor else None)
         self._written, self._skipped, self._warnings = [], [], []
         self._i = 0
 
@@ -47,7 +51,7 @@ class EXPRESSIVE_OT_export_passes(bpy.types.Operator):
         frame = self._frames[self._i]
         w, s, warn = export.export_frames(
             self._scene, [frame], self._folder, engine=self._engine, samples=self._samples,
-            overwrite=self._overwrite)
+            overwrite=self._overwrite, descriptor=self._descriptor)
         self._written += w
         self._skipped += s
         self._warnings += warn
@@ -127,7 +131,44 @@ class EXPRESSIVE_OT_export_passes(bpy.types.Operator):
             self._timer = None
 
 
-CLASSES = (EXPRESSIVE_OT_export_passes,)
+class EXPRESSIVE_OT_compute_descriptor(bpy.types.Operator):
+    """Render normal and depth for the current frame and compute the view-dependent curvature
+descriptor into float images (Image Editor: "Expressive Curvature", "Expressive Descriptor View")"""
+    bl_idname = "expressive.compute_descriptor"
+    bl_label = "Compute Descriptor"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return EXPRESSIVE_OT_export_passes.poll(context)
+
+    def execute(self, context):
+        scene = context.scene
+        engine, samples = _export_args(scene)
+        wm = context.window_manager
+        wm.progress_begin(0, 3)
+        t0 = time.perf_counter()
+        try:
+            p = passes.render_passes(scene, engine=engine, samples=samples)
+            wm.progress_update(1)
+            settings = descriptor_frames.DescriptorSettings.from_scene(scene)
+            desc = descriptor_frames.compute(p, settings)
+            wm.progress_update(2)
+            imgs = descriptor_frames.store_images(desc)
+        except (ValueError, OSError, RuntimeError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        finally:
+            wm.progress_end()
+        for msg in p.warnings:
+            self.report({'WARNING'}, msg)
+        self.report({'INFO'}, "Descriptor of frame %d (%dx%d) in %.1f s: images %s" % (
+            p.frame, p.shape[1], p.shape[0], time.perf_counter() - t0,
+            ", ".join(repr(i.name) for i in imgs.values())))
+        return {'FINISHED'}
+
+
+CLASSES = (EXPRESSIVE_OT_export_passes, EXPRESSIVE_OT_compute_descriptor)
 
 
 def register():

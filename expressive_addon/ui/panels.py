@@ -33,10 +33,35 @@ class EXPRESSIVE_PT_output(bpy.types.Panel):
         layout.prop(st, "engine")
         layout.prop(st, "samples")
         layout.prop(st, "overwrite")
+        layout.prop(st, "export_descriptor")
         layout.operator("expressive.export_passes", icon='RENDER_ANIMATION')
 
 
-CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_output)
+class EXPRESSIVE_PT_descriptor(bpy.types.Panel):
+    bl_label = "Descriptor"
+    bl_idname = "EXPRESSIVE_PT_descriptor"
+    bl_parent_id = "EXPRESSIVE_PT_main"
+    bl_space_type = 'PROPERTIES'
+    bl_region_type = 'WINDOW'
+    bl_context = "render"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        st = context.scene.expressive
+        layout.prop(st, "foreshortening")
+        layout.prop(st, "iterations")
+        layout.prop(st, "units")
+        layout.prop(st, "importance_mode")
+        if st.importance_mode == 'DEPTH':
+            layout.prop(st, "focus_distance")
+            layout.prop(st, "focus_falloff")
+        elif st.importance_mode == 'IMAGE':
+            layout.prop(st, "importance_image")
+        layout.operator("expressive.compute_descriptor", icon='SHADING_RENDERED')
+
+
+CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_descriptor, EXPRESSIVE_PT_output)
 
 
 def register():

@@ -1,7 +1,7 @@
 """Settings stored in the .blend (``scene.expressive``)."""
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 
 class ExpressiveSettings(bpy.types.PropertyGroup):
@@ -37,6 +37,55 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
         description="Replace pass files that already exist in the output folder "
                     "(off: existing frames are skipped and kept)",
         default=False,
+    )
+    # -- descriptor (thesis 4.3) ------------------------------------------
+    foreshortening: FloatProperty(
+        name="Foreshortening",
+        description="How much curvature grows toward silhouettes: 1 is the exact height-field "
+                    "curvature (unbounded at silhouettes), 0 ignores foreshortening. "
+                    "The authors' own shader uses 0.4",
+        default=0.4, min=0.0, soft_max=1.0,
+    )
+    iterations: IntProperty(
+        name="Scale (Iterations)",
+        description="Anisotropic diffusion steps: more steps show coarser shape features, "
+                    "fewer show fine detail. Detail follows the on-screen size of objects",
+        default=10, min=0, soft_max=60,
+    )
+    units: EnumProperty(
+        name="Units",
+        description="Units of the curvature images",
+        items=[('PIXEL', "Per Pixel", "Curvature in 1/pixel: the view-dependent measure that "
+                "drives the automatic level of detail"),
+               ('WORLD', "World", "Curvature in 1/(world unit), from the camera's pixel size")],
+        default='PIXEL',
+    )
+    importance_mode: EnumProperty(
+        name="Importance",
+        description="Where to keep fine detail (the diffusion scale varies per pixel)",
+        items=[('NONE', "Uniform", "The same scale everywhere"),
+               ('DEPTH', "Focus Distance", "Fine detail at the focus distance, coarser away from it"),
+               ('IMAGE', "Image", "A painted greyscale mask: black keeps detail, white gives the "
+                "full scale")],
+        default='NONE',
+    )
+    importance_image: PointerProperty(
+        name="Importance Image", type=bpy.types.Image,
+        description="Greyscale mask (red channel) of the per-pixel scale, stretched to the frame",
+    )
+    focus_distance: FloatProperty(
+        name="Focus Distance", description="Depth (along the view axis) that keeps full detail",
+        default=5.0, min=0.0, subtype='DISTANCE', unit='LENGTH',
+    )
+    focus_falloff: FloatProperty(
+        name="Falloff", description="Depth range over which detail fades to the full scale",
+        default=2.0, min=0.001, subtype='DISTANCE', unit='LENGTH',
+    )
+    export_descriptor: BoolProperty(
+        name="Descriptor AOVs",
+        description="Also write the descriptor (k1, k2, directions, mean, Gaussian, tensor, "
+                    "singularities) as named EXR layers beside the passes",
+        default=True,
     )
 
 

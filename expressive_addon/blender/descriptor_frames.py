@@ -1,0 +1,90 @@
+"""The descriptor of a rendered frame, as Blender images and EXR AOVs."""
+
+import numpy as np
+
+from ..core import aov, descriptor, importance
+from . import images
+
+
+class DescriptorSettings:
+    """Plain parameters of the descriptor, taken from ``scene.expressive`` or given directly."""
+
+    def __init__(self, foreshortening=0.4, iterations=10, units='PIXEL', importance_mode='NONE',
+                 importance_image=None, focus_distance=5.0, focus_falloff=2.0):
+        self.foreshortening = float(foreshortening)
+        self.iterations = int(iterations)
+        self.units = units
+        self.importance_mode = importance_mode
+        self.importance_image = importance_image
+        self.focus_distance = float(focus_distance)
+        self.focus_falloff = float(focus_falloff)
+
+    @classmethod
+    def from_scene(cls, scene):
+        st = scene.expressive
+        return cls(st.foreshortening, st.iterations, st.units, st.importance_mode,
+                   st.importance_image, st.focus_distance, st.focus_falloff)
+
+    def metadata(self):
+        return {"descriptor": {
+            "foreshortening": self.foreshortening, "iterations": self.iterations,
+            "units": self.units, "importance": self.importance_mode}}
+
+
+def importance_map(passes, settings):
+    """The (H, W) importance of ``settings`` for this frame, or None."""
+    mode = settings.importance_mode
+    if mode == 'NONE':
+        return None
+    if mode == 'DEPTH':
+        return importance.from_depth(passes.depth, settings.focus_distance, settings.focus_falloff)
+    if mode == 'IMAGE':
+        img = settings.importance_image
+        if img is None:
+            raise ValueError("importance mode is Image but no importance image is chosen")
+        return images.image_to_array(img, passes.shape, channel=0)
+    raise ValueError("unknown importance mode %r" % (mode,))
+
+
+def compute(passes, settings):
+    """Run :func:`core.descriptor.compute` on ``passes`` with ``settings``."""
+    pixel_size = passes.pixel_size if settings.units == 'WORLD' else None
+    return descriptor.compute(passes.normal, passes.depth,
+                              foreshortening=settings.foreshortening,
+                              iterations=settings.iterations,
+                              importance=importance_map(passes, settings),
+                              pixel_size=pixel_size)
+
+
+def aov_layers(passes, settings):
+    """``(layers, metadata)`` of the descriptor, for :meth:`Passes.save`."""
+    desc = compute(passes, settings)
+    return aov.descriptor_layers(desc), settings.metadata()
+
+
+#: Blender images filled by :func:`store_images`: name -> (fields, colour data?)
+IMAGE_NAMES = {
+    "curvature": "Expressive Curvature",      # R k1, G k2, B mean, A gaussian
+    "directions": "Expressive Directions",    # R,G dir1 (x, y-up); B,A dir2
+    "singular": "Expressive Singularities",   # R silhouette, G crease, B conductance, A valid
+    "view": "Expressive Descriptor View",     # thesis fig 4.7 colours (sRGB)
+}
+
+
+def store_images(desc):
+    """Fill the float, non-colour images of the descriptor and its coloured view.
+
+    Returns ``{key: bpy.types.Image}``. Images of the same name made by the
+    user (not by this add-on) are never overwritten: a new name is used.
+    """
+    planes = {
+        "curvature": np.dstack([desc.k1, desc.k2, desc.mean, desc.gaussian]),
+        "directions": np.dstack([desc.dir1, desc.dir2]),
+        "singular": np.dstack([desc.silhouette, desc.crease, desc.conductance,
+                               desc.valid.astype(np.float32)]),
+    }
+    out = {key: images.set_image(IMAGE_NAMES[key], arr, float_buffer=True, non_color=True)
+           for key, arr in planes.items()}
+    view = descriptor.visualise(desc)
+    out["view"] = images.set_image(IMAGE_NAMES["view"], view, float_buffer=False, non_color=False)
+    return out
