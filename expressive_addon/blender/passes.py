@@ -91,6 +91,7 @@ class Passes:
     engine: str
     object_names: list = field(default_factory=list)  # names seen in this frame
     warnings: list = field(default_factory=list)
+    aovs: dict = field(default_factory=dict)  # shader AOVs asked for, by name
 
     @property
     def shape(self):
@@ -193,12 +194,16 @@ def renderable_objects(scene, view_layer=None):
 # Export
 
 def render_passes(scene, frame=None, *, engine=None, samples=None, resolution=None,
-                  resolution_percentage=None, view_layer=None):
+                  resolution_percentage=None, view_layer=None, aovs=None, material_override=None):
     """Render ``frame`` of ``scene`` and return its :class:`Passes`.
 
     engine: 'EEVEE' or 'CYCLES' (default: the scene's). samples: render
     samples override (tests use 1). resolution, resolution_percentage:
-    overrides of the scene's. The scene itself is left exactly as it was.
+    overrides of the scene's. aovs: ``{name: 'VALUE' | 'COLOR'}`` shader AOVs
+    to add on the temporary copy's view layer, returned in ``Passes.aovs``
+    as (H, W) or (H, W, 3) arrays; material_override: a material every object
+    renders with, on the copy only (for data prepasses). The scene itself is
+    left exactly as it was.
     """
     eng = check_scene(scene, engine, resolution, resolution_percentage)
     frame = scene.frame_current if frame is None else int(frame)
@@ -216,6 +221,7 @@ def render_passes(scene, frame=None, *, engine=None, samples=None, resolution=No
         tmp_scene = scene.copy()
         tmp_scene.name = "~expressive_passes"
         _configure(tmp_scene, eng, frame, vl_name, samples, resolution, resolution_percentage)
+        _add_aovs(tmp_scene.view_layers[vl_name], aovs, material_override)
         cam_info = _camera_info(tmp_scene)
         tmp_scene.render.filepath = os.path.join(tmpdir, "frame.exr")
         bpy.ops.render.render(write_still=True, scene=tmp_scene.name, layer=vl_name)
@@ -229,6 +235,7 @@ def render_passes(scene, frame=None, *, engine=None, samples=None, resolution=No
         vl = tmp_scene.view_layers[vl_name]
         names = {o.name: o.pass_index for o in renderable_objects(tmp_scene, vl)}
         passes = _assemble(channels, header, vl_name, cam_info, frame, eng, names)
+        passes.aovs = _read_aovs(channels, vl_name, aovs)
     finally:
         if tmp_scene is not None:
             bpy.data.scenes.remove(tmp_scene)
@@ -237,6 +244,29 @@ def render_passes(scene, frame=None, *, engine=None, samples=None, resolution=No
         if moved:
             scene.frame_set(orig_frame, subframe=orig_sub)
     return passes
+
+
+def _add_aovs(vl, aovs, material_override):
+    for name, kind in (aovs or {}).items():
+        if kind not in ('VALUE', 'COLOR'):
+            raise ValueError("AOV %r: type must be 'VALUE' or 'COLOR', got %r" % (name, kind))
+        aov = vl.aovs.add()
+        aov.name, aov.type = name, kind
+    if material_override is not None:
+        vl.material_override = material_override
+
+
+def _read_aovs(channels, vl, aovs):
+    out = {}
+    for name, kind in (aovs or {}).items():
+        comps = _find(channels, "%s.%s" % (vl, name), "V" if kind == 'VALUE' else "RGB")
+        if comps is None:  # some versions name a value AOV's channel X
+            comps = _find(channels, "%s.%s" % (vl, name), "X" if kind == 'VALUE' else "XYZ")
+        if comps is None:
+            raise RuntimeError("the render did not produce AOV %r (channels: %s)"
+                               % (name, ", ".join(sorted(channels))))
+        out[name] = comps[0] if kind == 'VALUE' else np.stack(comps, axis=2)
+    return out
 
 
 def _render_view_layer(scene):

@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-__all__ = ["gaussian_kernels", "gaussian_derivatives", "di_zenzo", "apparent_relief"]
+__all__ = ["gaussian_kernels", "gaussian_derivatives", "di_zenzo", "apparent_relief", "image_plane_tensor"]
 
 # |H| below this (absolute, in the units of II) counts as zero tensor.
 _TINY = 1e-12
@@ -252,3 +252,31 @@ def apparent_relief(
     denom = np.maximum(np.abs(mean), r * kmax)
     factor = np.where(nonzero, L / np.where(nonzero, denom, 1.0), 0.0).astype(np.float32)
     return ii * factor[..., None], L
+
+
+def image_plane_tensor(k1, k2, dir1, valid=None):
+    """Per-pixel tensor (e, f, g) from principal curvatures and an image-plane direction.
+
+    II = k1 t1 t1^T + k2 t2 t2^T with t1 = dir1 / |dir1| (x right, y up) and
+    t2 = t1 rotated by +90 degrees. Pixels whose direction is (nearly) zero,
+    e.g. a principal direction pointing at the camera, or where ``valid`` is
+    False, get zero. Returns (H, W, 3) float32.
+    """
+    k1 = np.asarray(k1, np.float32)
+    k2 = np.asarray(k2, np.float32)
+    d = np.asarray(dir1, np.float32)
+    if k1.shape != k2.shape or k1.ndim != 2 or d.shape != k1.shape + (2,):
+        raise ValueError("image_plane_tensor needs (H, W) k1, k2 and (H, W, 2) dir1, got %s, %s, %s"
+                         % (k1.shape, k2.shape, d.shape))
+    norm = np.hypot(d[..., 0], d[..., 1])
+    ok = norm > 1e-6
+    if valid is not None:
+        ok &= np.asarray(valid, bool)
+    safe = np.where(ok, norm, 1.0)
+    cx, cy = d[..., 0] / safe, d[..., 1] / safe
+    out = np.empty(k1.shape + (3,), np.float32)
+    out[..., 0] = k1 * cx * cx + k2 * cy * cy
+    out[..., 1] = (k1 - k2) * cx * cy
+    out[..., 2] = k1 * cy * cy + k2 * cx * cx
+    out[~ok] = 0.0
+    return out

@@ -284,3 +284,22 @@ def test_apparent_relief_bad_input(kwargs, match):
     normal, tensor = args.pop("normal"), args.pop("tensor_os")
     with pytest.raises(ValueError, match=match):
         apparent_relief(normal, tensor, **args)
+
+
+def test_image_plane_tensor_reproduces_principal_frame():
+    from expressive_addon.core import relief
+    from expressive_addon.core.descriptor import principal
+    rng = np.random.default_rng(3)
+    k1 = rng.uniform(0.5, 2.0, (4, 5)).astype(np.float32)
+    k2 = rng.uniform(-1.0, 0.4, (4, 5)).astype(np.float32)
+    ang = rng.uniform(0, np.pi, (4, 5))
+    d = np.dstack([np.cos(ang), np.sin(ang)]).astype(np.float32) * 3.0  # not unit on purpose
+    t = relief.image_plane_tensor(k1, k2, d)
+    a1, a2, e1 = principal(t[..., 0], t[..., 1], t[..., 2])
+    assert np.allclose(a1, k1, atol=1e-5) and np.allclose(a2, k2, atol=1e-5)
+    assert np.allclose(np.abs((e1 * d / 3.0).sum(-1)), 1.0, atol=1e-4)
+    # A direction pointing at the camera (zero in the image plane) gives zero.
+    d[0, 0] = 0
+    assert (relief.image_plane_tensor(k1, k2, d)[0, 0] == 0).all()
+    with pytest.raises(ValueError):
+        relief.image_plane_tensor(k1, k2, d[..., :1])
