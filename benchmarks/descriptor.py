@@ -1,0 +1,102 @@
+"""Timing and memory of the view-centred curvature descriptor (thesis 4.3).
+
+Run: ``python benchmarks/descriptor.py [--repeat N] [--workers K]``
+
+Scene: three overlapping spheres in front of a bumpy plane that fills the
+frame (synthetic orthographic maps, float32). For each size and iteration
+count it prints
+
+* ms      best wall time of ``descriptor.compute`` over the repeats;
+* ms/MP/it  (ms(I) - ms(0)) / megapixels / I: the cost of one diffusion step;
+* x copy  ms divided by one ``np.copyto`` of a (2, H, W) float32 array (the
+          gradient's size) timed in the same run: a bandwidth floor;
+* peak MB tracemalloc peak of NumPy allocations during one call (inputs not
+          counted).
+"""
+
+import argparse
+import os
+import sys
+import time
+import tracemalloc
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if ROOT not in sys.path:
+    sys.path.insert(0, ROOT)
+
+import numpy as np  # noqa: E402
+
+from expressive_addon.core import descriptor  # noqa: E402
+
+
+def scene(h, w):
+    """Normals and depth of three spheres over a bumpy plane, float32."""
+    row, col = np.mgrid[0:h, 0:w].astype(np.float32)
+    s = min(h, w)
+    x, y = col - w / 2, h / 2 - row
+    k = np.float32(2 * np.pi / (s / 20))
+    amp = np.float32(0.15) / k
+    nx = -amp * k * np.cos(k * x) * np.sin(k * y)
+    ny = -amp * k * np.sin(k * x) * np.cos(k * y)
+    nz = np.ones_like(x)
+    depth = np.full((h, w), 10.0 * s, np.float32) - amp * np.sin(k * x) * np.sin(k * y)
+    for cx, cy, r, d0 in ((-0.2, 0.0, 0.3, 4.0), (0.15, 0.1, 0.25, 3.0), (0.05, -0.2, 0.2, 2.0)):
+        cx, cy, r, d0 = cx * s, cy * s, r * s, d0 * s
+        dx, dy = x - cx, y - cy
+        z2 = r * r - dx * dx - dy * dy
+        m = z2 > 0
+        z = np.sqrt(np.maximum(z2, 0))
+        dep = d0 - z
+        m &= dep < depth
+        nx[m], ny[m], nz[m] = dx[m] / r, dy[m] / r, z[m] / r
+        depth[m] = dep[m]
+    n = np.stack([nx, ny, nz], -1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    return n, depth
+
+
+def best(fn, repeat):
+    fn()
+    t = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        t.append(time.perf_counter() - t0)
+    return min(t) * 1e3
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--workers", type=int, default=None,
+                    help="threads for compute (default: its own choice)")
+    args = ap.parse_args()
+    kw = {} if args.workers is None else {"workers": args.workers}
+    print(f"numpy {np.__version__}, python {sys.version.split()[0]}, "
+          f"{os.cpu_count()} CPUs, workers {args.workers or 'default'}, best of {args.repeat}")
+    print(f"{'size':>10} {'iter':>5} {'ms':>8} {'ms/MP/it':>9} {'x copy':>7} {'peak MB':>8}")
+    for w, h in ((800, 600), (1920, 1080)):
+        n, depth = scene(h, w)
+        src = np.ones((2, h, w), np.float32)
+        dst = np.empty_like(src)
+        t_copy = best(lambda: np.copyto(dst, src), args.repeat * 4)
+        mp = h * w / 1e6
+        t0 = None
+        for it in (0, 10, 30):
+            t = best(lambda: descriptor.compute(n, depth, iterations=it, **kw), args.repeat)
+            tracemalloc.start()
+            tracemalloc.reset_peak()
+            descriptor.compute(n, depth, iterations=it, **kw)
+            peak = tracemalloc.get_traced_memory()[1] / 2 ** 20
+            tracemalloc.stop()
+            if it == 0:
+                t0 = t
+                per = "-"
+            else:
+                per = f"{(t - t0) / mp / it:.2f}"
+            print(f"{w:>5}x{h:<4} {it:>5} {t:>8.1f} {per:>9} {t / t_copy:>7.1f} {peak:>8.0f}")
+        print(f"{'':>10} copyto (2,{h},{w}) float32: {t_copy:.2f} ms")
+
+
+if __name__ == "__main__":
+    main()

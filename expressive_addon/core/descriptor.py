@@ -1,0 +1,890 @@
+"""View-centred curvature descriptor (thesis section 4.3; Vergne et al., "Light
+Warping for Enhanced Surface Depiction", SIGGRAPH 2009).
+
+From a camera-space normal map and a depth map only, build per pixel the
+second-order tensor II = [[e, f], [f, g]] of the height field the camera sees,
+at a scale chosen by Perona-Malik anisotropic diffusion of its gradient:
+
+1. ``g0 = -(nx, ny) / max(nz, eps)**foreshortening``  (4.3.2);
+2. silhouette weight ``ws`` (Sobel of log depth, so the threshold is relative)
+   and crease weight ``wc`` (dihedral angle to the 3x3 neighbours); conductance
+   ``c = 1 - max(ws, wc)``  (4.3.4, steps 1-2);
+3. ``dg/ds = div(c grad g)`` iterated ``I(p)`` times  (4.3.3, [PM90]);
+4. ``II = -Sobel(g_s)``, lerped toward the zero matrix by ``c``  (4.3.4, step 7);
+5. closed-form eigen-decomposition: ``k1 >= k2``, ``dir1``, ``dir2``.
+
+Conventions (see :mod:`expressive_addon.core`): row 0 is the top of the image;
+image-plane vectors are (x, y) with x = column and y *up* (= -row); depth is the
+view-axis distance, background where it is inf, NaN or <= 0. Curvature is
+reported **convex = positive** (the thesis shows convexities negative). Units
+are 1/pixel unless ``pixel_size`` is given. Background pixels hold zero in
+every output field; use ``Descriptor.valid``.
+
+Pure NumPy, float32 end to end; no ``bpy``. :func:`compute` works on bands of
+rows (3x3 stencils need one row of halo) so that its temporaries stay in cache,
+and spreads them over threads (NumPy releases the GIL in its loops); results do
+not depend on the number of threads.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "Descriptor",
+    "compute",
+    "gradient_from_normals",
+    "silhouette_weight",
+    "crease_weight",
+    "diffuse",
+    "tensor_from_gradient",
+    "principal",
+    "shape_index",
+    "curvedness",
+    "exaggerate",
+    "visualise",
+    "DEFAULT_SILHOUETTE_THRESHOLD",
+    "DEFAULT_CREASE_ANGLE",
+]
+
+#: |grad log depth| per pixel at which a pixel is fully a silhouette; the ramp
+#: starts at half this value. A depth step of relative size h between two
+#: pixels gives about h/2 on both of them, so steps above 4 % of the depth are
+#: full silhouettes and steps below 2 % are ignored.
+DEFAULT_SILHOUETTE_THRESHOLD = 0.02
+
+#: Dihedral angle (radians) at which a pixel is fully a crease; the ramp (in
+#: cosine) starts at half this angle.
+DEFAULT_CREASE_ANGLE = float(np.radians(40.0))
+
+_F32 = np.float32
+_BLOCK_PIXELS = 1 << 17     # pixels per band of rows: 512 kB per float32 plane
+_MIN_THREADED_PIXELS = 1 << 17
+
+
+@dataclass
+class Descriptor:
+    """Per-pixel output of :func:`compute`. All arrays are float32 except
+    ``valid``; H, W is the image size. Zero wherever ``valid`` is False.
+
+    k1, k2      (H, W)    principal curvatures, k1 >= k2, convex positive.
+    dir1, dir2  (H, W, 2) unit principal directions (x right, y up); dir2 is
+                          dir1 rotated by +90 degrees. Sign is arbitrary.
+    mean        (H, W)    (k1 + k2) / 2, convex positive.
+    gaussian    (H, W)    k1 * k2.
+    tensor      (H, W, 3) (e, f, g) of II = [[e, f], [f, g]] in (x, y-up).
+    gradient    (H, W, 2) diffused depth-field gradient g_s, (x, y-up).
+    silhouette  (H, W)    ws in [0, 1].
+    crease      (H, W)    wc in [0, 1].
+    conductance (H, W)    c = 1 - max(ws, wc) in [0, 1].
+    valid       (H, W)    bool, False on background.
+    """
+
+    k1: np.ndarray
+    k2: np.ndarray
+    dir1: np.ndarray
+    dir2: np.ndarray
+    mean: np.ndarray
+    gaussian: np.ndarray
+    tensor: np.ndarray
+    gradient: np.ndarray
+    silhouette: np.ndarray
+    crease: np.ndarray
+    conductance: np.ndarray
+    valid: np.ndarray
+
+
+# ---------------------------------------------------------------------------
+# public entry point
+
+
+def compute(
+    normal,
+    depth,
+    *,
+    foreshortening: float = 1.0,
+    iterations: int = 0,
+    importance=None,
+    pixel_size=None,
+    eps: float = 0.01,
+    silhouette_threshold: float = DEFAULT_SILHOUETTE_THRESHOLD,
+    crease_angle: float = DEFAULT_CREASE_ANGLE,
+    step: float = 0.25,
+    workers: int | None = None,
+) -> Descriptor:
+    """View-centred curvature descriptor of one frame (thesis 4.3).
+
+    Parameters
+    ----------
+    normal : (H, W, 3) float
+        Camera-space normals (x right, y up, z toward the camera). Renormalised
+        here; zero, NaN or inf normals mark the pixel invalid. ``nz <= 0`` is
+        clamped to ``eps``. Not modified.
+    depth : (H, W) float
+        View-axis distance. inf, NaN or <= 0 is background. Not modified.
+    foreshortening : float >= 0
+        Thesis f: 1 gives the exact height-field gradient (curvature grows
+        without bound toward silhouettes, capped by ``eps``), 0 gives
+        ``-(nx, ny)``. MeshLab's radiance-scaling shader uses 0.4.
+    iterations : int >= 0
+        Number of diffusion steps I (the scale of the descriptor: the kernel
+        has a standard deviation of about sqrt(2 * step * I) pixels).
+    importance : (H, W) float in [0, 1], optional
+        Per-pixel scale: pixel p is updated for ``round(importance * iterations)``
+        steps, then frozen. NaN counts as 0; values are clipped to [0, 1].
+    pixel_size : float or (H, W) float, optional
+        World size of a pixel (a map under perspective). Curvatures and the
+        tensor are divided by it (Gaussian curvature by its square) to give
+        1/world units; pixels where the map is not finite and > 0 become
+        invalid. Default: 1/pixel units, which drive the automatic level of
+        detail.
+    eps : float > 0
+        Lower bound of nz in step 1.
+    silhouette_threshold : float > 0
+        See :data:`DEFAULT_SILHOUETTE_THRESHOLD` (0.02).
+    crease_angle : float in (0, pi], radians
+        See :data:`DEFAULT_CREASE_ANGLE` (40 degrees).
+    step : float in (0, 0.25]
+        Explicit diffusion time step; 0.25 is the stability limit of the
+        4-neighbour scheme.
+    workers : int >= 1, optional
+        Threads to use; default: the CPUs this process may run on (at most 8).
+        Frames under 128k pixels use one.
+
+    Returns
+    -------
+    Descriptor
+
+    Notes
+    -----
+    Pixels whose 3x3 neighbourhood holds background are silhouettes (ws = 1),
+    so the Sobel filters never read background values; the image border is
+    treated by edge replication, not as a silhouette. The edge flux between
+    neighbours p, q uses ``min(c_p, c_q)``: nothing crosses a silhouette or a
+    crease, and background never takes part.
+
+    Memory: the outputs are 16 float32 planes plus a bool plane (about 135 MB
+    at 1920x1080); the working set adds the gradient being diffused and the
+    two edge-conductance planes (4 planes, 33 MB), the importance counts
+    (int32) when given, and per-thread band buffers of a few MB. Measured
+    peak of NumPy allocations at 1920x1080 (``benchmarks/descriptor.py``,
+    tracemalloc): 154 MB, of which 135 MB are the returned arrays.
+    """
+    normal, depth = _check_maps(normal, depth)
+    H, W = depth.shape
+    iterations = _check_int(iterations, "iterations")
+    foreshortening = _check_float(foreshortening, "foreshortening", lo=0.0)
+    eps = _check_float(eps, "eps", lo=0.0, lo_open=True)
+    silhouette_threshold = _check_float(
+        silhouette_threshold, "silhouette_threshold", lo=0.0, lo_open=True
+    )
+    crease_angle = _check_float(crease_angle, "crease_angle", lo=0.0, lo_open=True, hi=np.pi)
+    step = _check_float(step, "step", lo=0.0, lo_open=True, hi=0.25)
+    counts = _prepare_importance(importance, (H, W), iterations)
+    psize = _prepare_pixel_size(pixel_size, (H, W))
+    workers = _resolve_workers(workers, H, W)
+
+    grad = np.empty((2, H, W), _F32)
+    ws = np.empty((H, W), _F32)
+    wc = np.empty((H, W), _F32)
+    c = np.empty((H, W), _F32)
+    valid = np.empty((H, W), bool)
+    S = _block_rows(W)
+    blocks = [(r, min(r + S, H)) for r in range(0, H, S)]
+
+    pool = ThreadPoolExecutor(workers) if workers > 1 else None
+    try:
+        # Steps 1-2, band by band.
+        def stage_a(rows):
+            _singularities_and_gradient(
+                normal, depth, rows, foreshortening, eps, silhouette_threshold,
+                crease_angle, grad, ws, wc, c, valid,
+            )
+
+        _run(pool, stage_a, blocks)
+        if not valid.any():
+            return _empty(H, W)
+
+        # Step 3.
+        if iterations > 0:
+            _diffuse(grad, c, iterations, counts, step, pool, workers)
+        del counts
+
+        # Steps 4-5 and units, band by band.
+        out = Descriptor(
+            k1=np.empty((H, W), _F32), k2=np.empty((H, W), _F32),
+            dir1=np.empty((H, W, 2), _F32), dir2=np.empty((H, W, 2), _F32),
+            mean=np.empty((H, W), _F32), gaussian=np.empty((H, W), _F32),
+            tensor=np.empty((H, W, 3), _F32), gradient=np.empty((H, W, 2), _F32),
+            silhouette=ws, crease=wc, conductance=c, valid=valid,
+        )
+
+        def stage_b(rows):
+            _curvature(grad, c, psize, rows, out)
+
+        _run(pool, stage_b, blocks)
+    finally:
+        if pool is not None:
+            pool.shutdown()
+    return out
+
+
+# ---------------------------------------------------------------------------
+# steps (public for reuse and tests; arrays in, arrays out)
+
+
+def gradient_from_normals(nx, ny, nz, *, foreshortening=1.0, eps=0.01, valid=None, out=None):
+    """Step 1 (thesis 4.3.2): ``g0 = -(nx, ny) / max(nz, eps)**foreshortening``.
+
+    nx, ny, nz: (H, W) float32 unit normal components. Returns a (2, H, W)
+    float32 array (x, y-up components; written into ``out`` if given), zero
+    where ``valid`` is False. With ``foreshortening = 1`` this is the gradient
+    of the height field z(x, y) seen by an orthographic camera.
+    """
+    nx = np.asarray(nx, _F32)
+    ny = np.asarray(ny, _F32)
+    nz = np.asarray(nz, _F32)
+    grad = np.empty((2,) + nx.shape, _F32) if out is None else out
+    if foreshortening == 0.0:
+        np.negative(nx, out=grad[0])
+        np.negative(ny, out=grad[1])
+    else:
+        s = np.maximum(nz, _F32(eps))
+        if foreshortening != 1.0:
+            np.power(s, _F32(foreshortening), out=s)
+        np.divide(_F32(-1.0), s, out=s)
+        np.multiply(nx, s, out=grad[0])
+        np.multiply(ny, s, out=grad[1])
+    if valid is not None:
+        np.multiply(grad, valid, out=grad)
+    return grad
+
+
+def silhouette_weight(depth, valid, threshold=DEFAULT_SILHOUETTE_THRESHOLD, *, near_background=None):
+    """Step 1 of the thesis algorithm: ws in [0, 1] from a Sobel filter on
+    log depth (a relative threshold), ``smoothstep(threshold / 2, threshold,
+    |grad log d|)`` with the Sobel normalised to a per-pixel derivative.
+    Pixels with background in their 3x3 neighbourhood get ws = 1; background
+    itself gets 0. depth, valid: (H, W). Returns (H, W) float32.
+    """
+    logd = np.zeros(depth.shape, _F32)
+    np.log(depth, out=logd, where=valid)
+    dx, drow = _sobel(logd)
+    del logd
+    np.multiply(dx, dx, out=dx)
+    np.multiply(drow, drow, out=drow)
+    dx += drow
+    del drow
+    np.sqrt(dx, out=dx)
+    ws = _smoothstep(dx, 0.5 * threshold, threshold)
+    if near_background is None:
+        near_background = _touches_background(valid)
+    np.maximum(ws, near_background, out=ws)
+    np.multiply(ws, valid, out=ws)
+    return ws
+
+
+def crease_weight(nx, ny, nz, valid, angle=DEFAULT_CREASE_ANGLE):
+    """Step 2: wc in [0, 1] from the largest dihedral angle between n(p) and
+    its valid 3x3 neighbours; a smoothstep in cosine from ``cos(angle / 2)``
+    (wc = 0) to ``cos(angle)`` (wc = 1). (H, W) float32; 0 on background.
+    """
+    H, W = nx.shape
+    mindot = np.ones((H, W), _F32)
+    tmp = np.empty((H, W), _F32)
+    tmp2 = np.empty((H, W), _F32)
+    bg = ~valid
+    any_bg = bool(bg.any())
+    # Four offsets cover the eight neighbours: each pair updates both pixels.
+    for dr, dc in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        a = _shift_slices(H, W, dr, dc, first=True)
+        b = _shift_slices(H, W, dr, dc, first=False)
+        if a is None:
+            continue
+        t, t2 = tmp[a], tmp2[a]
+        np.multiply(nx[a], nx[b], out=t)
+        np.multiply(ny[a], ny[b], out=t2)
+        t += t2
+        np.multiply(nz[a], nz[b], out=t2)
+        t += t2
+        if any_bg:      # a pair with background is no crease (it is a silhouette)
+            np.maximum(t, bg[a], out=t)
+            np.maximum(t, bg[b], out=t)
+        np.minimum(mindot[a], t, out=mindot[a])
+        np.minimum(mindot[b], t, out=mindot[b])
+    del tmp, tmp2
+    wc = _smoothstep(mindot, float(np.cos(0.5 * angle)), float(np.cos(angle)))
+    np.multiply(wc, valid, out=wc)
+    return wc
+
+
+def diffuse(grad, conductance, iterations, *, counts=None, step=0.25, workers=1):
+    """Step 3 (thesis 4.3.3): Perona-Malik diffusion ``dg/ds = div(c grad g)``
+    in place on ``grad`` ((C, H, W) or (H, W) float32), explicit 4-neighbour
+    scheme with time step ``step`` <= 1/4.
+
+    The flux between neighbours p and q is ``step * min(c_p, c_q) * (g_q - g_p)``,
+    so a pixel with c = 0 (silhouette, crease, background) neither gives nor
+    takes. ``counts`` ((H, W) int, optional): pixel p is updated only during
+    the first ``counts[p]`` iterations. Returns ``grad``.
+
+    Works strip by strip (about 128k pixels each) so that a strip's fluxes
+    stay in cache, on ``workers`` threads; the result does not depend on the
+    strips or the threads, bit for bit.
+    """
+    if workers > 1:
+        with ThreadPoolExecutor(workers) as pool:
+            return _diffuse(grad, conductance, iterations, counts, step, pool, workers)
+    return _diffuse(grad, conductance, iterations, counts, step, None, 1)
+
+
+def _diffuse(grad, conductance, iterations, counts, step, pool, workers):
+    g = grad if grad.ndim == 3 else grad[None]
+    C, H, W = g.shape
+    c = np.asarray(conductance, _F32)
+    s = _F32(step)
+    cx = np.minimum(c[:, 1:], c[:, :-1]) if W > 1 else None    # col j | j+1
+    cy = np.minimum(c[1:, :], c[:-1, :]) if H > 1 else None    # row i | i+1
+    if cx is not None:
+        cx *= s
+    if cy is not None:
+        cy *= s
+    S = _block_rows(W)
+    strips = [(a, min(a + S, H)) for a in range(0, H, S)]
+    if counts is not None:
+        counts = np.asarray(counts)
+        iterations = min(int(iterations), int(counts.max()))
+        strip_min = [int(counts[a:b].min()) for a, b in strips]
+    else:
+        strip_min = None
+    # Bands of whole strips, one per thread; the flux across a band boundary
+    # is computed before the bands run, so no thread reads another's rows.
+    nb = max(1, min(int(workers), len(strips)))
+    cuts = [len(strips) * k // nb for k in range(nb + 1)]
+    bands = [(cuts[k], cuts[k + 1]) for k in range(nb)]
+    edges = [strips[cuts[k]][0] for k in range(1, nb)]       # first row of band k
+    bound = np.empty((len(edges), C, W), _F32)
+    bufs = [_StripBuffers(C, S, W) for _ in range(nb)]
+
+    def run_band(k, it):
+        i0, i1 = bands[k]
+        top = bound[k - 1] if k > 0 else None
+        bottom = bound[k] if k < nb - 1 else None
+        _diffuse_band(g, cx, cy, strips[i0:i1], top, bottom, it, counts,
+                      strip_min[i0:i1] if strip_min is not None else None, bufs[k])
+
+    for it in range(1, int(iterations) + 1):
+        for j, m in enumerate(edges):
+            np.subtract(g[:, m], g[:, m - 1], out=bound[j])
+            bound[j] *= cy[m - 1]
+        if pool is None or nb == 1:
+            for k in range(nb):
+                run_band(k, it)
+        else:
+            for f in [pool.submit(run_band, k, it) for k in range(nb)]:
+                f.result()
+    return grad
+
+
+def tensor_from_gradient(grad, conductance=None):
+    """Step 4: II = minus the Sobel derivative of the gradient (minus, so that
+    convex is positive), ``e = -dgx/dx``, ``g = -dgy/dy``,
+    ``f = -(dgx/dy + dgy/dx) / 2`` with x = column and y = up. The Sobel is
+    normalised (/8) to a per-pixel derivative, with edge replication at the
+    image border. Multiplied by ``conductance`` if given (the thesis's lerp to
+    the zero matrix on singularities). grad: (2, H, W) float32. Returns
+    e, f, g as (H, W) float32.
+    """
+    dcol, drow = _sobel(grad)               # (2, H, W) each, per pixel
+    e = dcol[0]
+    np.negative(e, out=e)
+    g = drow[1]                              # y up: -dgy/dy = +dgy/drow
+    f = drow[0]                              # (dgx/drow - dgy/dx) / 2
+    f -= dcol[1]
+    f *= _F32(0.5)
+    if conductance is not None:
+        for a in (e, f, g):
+            a *= conductance
+    return e, f, g
+
+
+def principal(e, f, g, *, out=None):
+    """Step 5: closed-form eigen-decomposition of [[e, f], [f, g]].
+
+    ``k1,2 = (e+g)/2 +- r`` with ``r = sqrt(((e-g)/2)**2 + f**2)``; dir1
+    (H, W, 2) is the unit eigenvector of k1, proportional to (u, f) where
+    e >= g and to (f, u) elsewhere, with u = r + |e - g|/2 >= |f| (no
+    cancellation, no underflow); (1, 0) where the tensor is isotropic.
+    Returns k1, k2, dir1 (float32), written into ``out = (k1, k2, dir1)`` if
+    given. Branch-free: the sign of e - g is noise on flat regions.
+    """
+    H, W = e.shape
+    if out is None:
+        k1, k2, dir1 = np.empty((H, W), _F32), np.empty((H, W), _F32), np.empty((H, W, 2), _F32)
+    else:
+        k1, k2, dir1 = out
+    v = e - g
+    v *= _F32(0.5)
+    r = np.multiply(v, v)
+    q = np.multiply(f, f)
+    r += q
+    np.sqrt(r, out=r)
+    m = np.add(e, g)
+    m *= _F32(0.5)
+    np.subtract(m, r, out=k2)
+    np.add(m, r, out=k1)
+    pos = np.greater_equal(v, 0).astype(_F32)
+    np.abs(v, out=v)
+    r += v                                   # u
+    np.maximum(r, _F32(1e-30), out=r)        # isotropic: u > 0, f = 0 -> (1, 0)
+    np.divide(f, r, out=q)                   # f / u in [-1, 1]
+    np.multiply(q, q, out=m)
+    m += _F32(1.0)
+    np.sqrt(m, out=m)
+    np.divide(_F32(1.0), m, out=m)           # a = u / |(u, f)|
+    q *= m                                   # b = f / |(u, f)|
+    np.subtract(m, q, out=v)
+    v *= pos                                 # pos * (a - b)
+    np.add(q, v, out=dir1[..., 0])           # pos ? a : b
+    np.subtract(m, v, out=dir1[..., 1])      # pos ? b : a
+    return k1, k2, dir1
+
+
+# ---------------------------------------------------------------------------
+# shape-space helpers
+
+
+def shape_index(k1, k2):
+    """Koenderink's shape index ``(2/pi) atan((k1 + k2) / (k1 - k2))`` in
+    [-1, 1] (k1, k2 are sorted here). With convex-positive curvature a convex
+    cap is +1, a concave cup -1, a symmetric saddle 0; flat (k1 = k2 = 0) is
+    defined as 0. NaN-free. Float32 out for float32 in.
+    """
+    k1 = np.asarray(k1)
+    k2 = np.asarray(k2)
+    hi = np.maximum(k1, k2)
+    lo = np.minimum(k1, k2)
+    dt = np.result_type(k1.dtype, k2.dtype, _F32)
+    s = np.arctan2(hi + lo, hi - lo).astype(dt, copy=False)
+    s *= dt.type(2.0 / np.pi)
+    return np.nan_to_num(s, nan=0.0)
+
+
+def curvedness(k1, k2):
+    """Koenderink's curvedness ``sqrt((k1**2 + k2**2) / 2)`` (same units as k)."""
+    k1 = np.asarray(k1)
+    k2 = np.asarray(k2)
+    dt = np.result_type(k1.dtype, k2.dtype, _F32)
+    out = np.hypot(k1, k2).astype(dt, copy=False)
+    out *= dt.type(np.sqrt(0.5))
+    return out
+
+
+def exaggerate(x, beta):
+    """Schlick's rational exaggeration ``E_beta(x) = x / (exp(beta)(1 - x) + x)``
+    on [0, 1] (thesis 4.2, fig 4.4): beta > 0 attenuates, beta < 0
+    accentuates, beta = 0 is the identity; E(0) = 0, E(1) = 1, monotone.
+    Values in [-1, 0) are mapped odd-symmetrically (-E(-x)), so a signed
+    curvature mapped to [-1, 1] keeps its sign; inputs are clipped to [-1, 1]
+    and beta to [-80, 80] (a step function already, and finite in float32).
+    """
+    x = np.asarray(x)
+    dt = np.result_type(x.dtype, _F32)
+    x = np.clip(x, -1.0, 1.0).astype(dt, copy=False)
+    a = np.abs(x)
+    k = dt.type(np.exp(min(max(float(beta), -80.0), 80.0)))
+    den = k * (1 - a) + a
+    out = np.divide(a, den, out=np.zeros_like(a), where=den > 0)
+    return np.copysign(out, x)
+
+
+def visualise(desc: Descriptor, *, scale=None, background=(1.0, 1.0, 1.0)):
+    """Colour picture of the mean curvature like thesis fig 4.7: concave warm
+    (orange-red), convex cool (blue), flat white, silhouettes and creases black
+    (the colour is multiplied by the conductance), intensity
+    ``tanh(|mean| / scale)``. ``scale`` defaults to the median |mean| over
+    valid non-singular pixels (a typical curvature reaches tanh(1) = 0.76).
+    Background is ``background``. Returns (H, W, 3) float32 RGB in [0, 1].
+    """
+    H, W = desc.mean.shape
+    rgb = np.empty((H, W, 3), _F32)
+    rgb[...] = np.asarray(background, _F32)
+    if not desc.valid.any():
+        return rgb
+    m = desc.mean
+    if scale is None:
+        smooth = desc.valid & (desc.conductance > 0)
+        scale = float(np.median(np.abs(m[smooth]))) if smooth.any() else 1.0
+    if not np.isfinite(scale) or scale <= 0:
+        scale = 1.0
+    t = np.tanh(np.abs(m) / _F32(scale)).astype(_F32, copy=False)
+    cool = np.array([0.10, 0.30, 1.00], _F32)
+    warm = np.array([1.00, 0.40, 0.05], _F32)
+    col = np.where((m > 0)[..., None], cool, warm)
+    out = (1 - t)[..., None] + t[..., None] * col
+    out *= desc.conductance[..., None]
+    rgb[desc.valid] = out[desc.valid]
+    return rgb
+
+
+# ---------------------------------------------------------------------------
+# internals
+
+
+class _StripBuffers:
+    def __init__(self, C, S, W):
+        self.fx = np.empty((C, S, max(W - 1, 0)), _F32)
+        self.fy = np.empty((C, S, W), _F32)
+        self.delta = np.empty((C, S, W), _F32)
+        self.prev = np.empty((C, W), _F32)
+
+
+def _diffuse_band(g, cx, cy, strips, top, bottom, it, counts, strip_min, buf):
+    """One explicit step on rows strips[0][0] .. strips[-1][1], in place.
+
+    Every pixel receives, in this order: +flux to its right, -flux from its
+    left, +flux to the row below, -flux from the row above; fluxes come from
+    the old values. The flux from the row above the band is ``top`` and the
+    one to the row below is ``bottom`` (precomputed, scaled by conductance).
+    """
+    H = g.shape[1]
+    prev = top
+    for si, (a, b) in enumerate(strips):
+        n = b - a
+        last = si == len(strips) - 1
+        # pairs (r, r + 1) for r in [a, pe)
+        pe = b if (not last or bottom is not None) else min(b, H - 1)
+        m = pe - a
+        if cx is not None:
+            fx = buf.fx[:, :n]
+            np.subtract(g[:, a:b, 1:], g[:, a:b, :-1], out=fx)
+            fx *= cx[a:b]
+        fy = buf.fy[:, :m]
+        if m > 0:
+            own = m - 1 if (last and bottom is not None) else m
+            if own > 0:
+                np.subtract(g[:, a + 1:a + 1 + own], g[:, a:a + own], out=fy[:, :own])
+                fy[:, :own] *= cy[a:a + own]
+            if own < m:
+                fy[:, own] = bottom
+        masked = strip_min is not None and strip_min[si] < it
+        if masked:
+            tgt = buf.delta[:, :n]
+            tgt.fill(0.0)
+        else:
+            tgt = g[:, a:b]
+        if cx is not None:
+            tgt[:, :, :-1] += fx
+            tgt[:, :, 1:] -= fx
+        if m > 0:
+            tgt[:, :m] += fy
+        if n > 1:
+            tgt[:, 1:n] -= fy[:, :n - 1]
+        if prev is not None:
+            tgt[:, 0] -= prev
+        if masked:
+            tgt *= counts[a:b] >= it
+            g[:, a:b] += tgt
+        if not last:
+            np.copyto(buf.prev, fy[:, n - 1])
+            prev = buf.prev
+
+
+def _singularities_and_gradient(normal, depth, rows, fs, eps, threshold, angle,
+                                grad, ws, wc, c, valid):
+    """Steps 1-2 for rows [r0, r1), reading one row of halo."""
+    r0, r1 = rows
+    H = depth.shape[0]
+    h0, h1 = max(r0 - 1, 0), min(r1 + 1, H)
+    i0, i1 = r0 - h0, r1 - h0
+    nx, ny, nz, d, v = _normalise(normal[h0:h1], depth[h0:h1])
+    near_bg = _touches_background(v)
+    w_s = silhouette_weight(d, v, threshold, near_background=near_bg)[i0:i1]
+    w_c = crease_weight(nx, ny, nz, v, angle)[i0:i1]
+    vi = v[i0:i1]
+    gradient_from_normals(nx[i0:i1], ny[i0:i1], nz[i0:i1], foreshortening=fs,
+                          eps=eps, valid=vi, out=grad[:, r0:r1])
+    ws[r0:r1] = w_s
+    wc[r0:r1] = w_c
+    cc = c[r0:r1]
+    np.maximum(w_s, w_c, out=cc)
+    np.subtract(_F32(1.0), cc, out=cc)
+    cc *= vi
+    valid[r0:r1] = vi
+
+
+def _curvature(grad, c, psize, rows, out):
+    """Steps 4-5 and units for rows [r0, r1), reading one row of halo."""
+    r0, r1 = rows
+    H = c.shape[0]
+    h0, h1 = max(r0 - 1, 0), min(r1 + 1, H)
+    i0, i1 = r0 - h0, r1 - h0
+    e, f, g = tensor_from_gradient(grad[:, h0:h1])
+    e, f, g = e[i0:i1], f[i0:i1], g[i0:i1]
+    ci = c[r0:r1]
+    for a in (e, f, g):
+        a *= ci
+    k1, k2, dir1 = out.k1[r0:r1], out.k2[r0:r1], out.dir1[r0:r1]
+    principal(e, f, g, out=(k1, k2, dir1))
+    if psize is not None:
+        if np.ndim(psize) == 0:
+            inv = _F32(1.0 / float(psize))
+        else:
+            p = psize[r0:r1]
+            ok = np.isfinite(p) & (p > 0)
+            out.valid[r0:r1] &= ok
+            inv = np.zeros(p.shape, _F32)
+            np.divide(_F32(1.0), p, out=inv, where=ok)
+        for a in (e, f, g, k1, k2):
+            a *= inv
+    mean = out.mean[r0:r1]
+    np.add(k1, k2, out=mean)
+    mean *= _F32(0.5)
+    np.multiply(k1, k2, out=out.gaussian[r0:r1])
+    d2 = out.dir2[r0:r1]
+    np.negative(dir1[..., 1], out=d2[..., 0])
+    d2[..., 1] = dir1[..., 0]
+    t = out.tensor[r0:r1]
+    t[..., 0] = e
+    t[..., 1] = f
+    t[..., 2] = g
+    gr = out.gradient[r0:r1]
+    gr[..., 0] = grad[0, r0:r1]
+    gr[..., 1] = grad[1, r0:r1]
+    vi = out.valid[r0:r1]
+    if not vi.all():
+        for a in (k1, k2, mean, out.gaussian[r0:r1], out.silhouette[r0:r1],
+                  out.crease[r0:r1], out.conductance[r0:r1]):
+            a *= vi
+        vi3 = vi[..., None]
+        for a in (dir1, d2, t, gr):
+            a *= vi3
+
+
+def _run(pool, fn, items):
+    if pool is None:
+        for x in items:
+            fn(x)
+    else:
+        for _ in pool.map(fn, items):
+            pass
+
+
+def _resolve_workers(workers, H, W):
+    if workers is None:
+        try:
+            workers = len(os.sched_getaffinity(0))
+        except (AttributeError, OSError):
+            workers = os.cpu_count() or 1
+        workers = min(workers, 8)
+    else:
+        workers = _check_int(workers, "workers")
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1; got {workers}")
+    if H * W < _MIN_THREADED_PIXELS:
+        return 1
+    return max(1, min(workers, -(-H // _block_rows(W))))
+
+
+def _block_rows(W):
+    return max(8, -(-_BLOCK_PIXELS // W))
+
+
+def _check_maps(normal, depth):
+    normal = np.asarray(normal)
+    depth = np.asarray(depth)
+    if normal.ndim != 3 or normal.shape[2] != 3:
+        raise ValueError(f"normal must have shape (H, W, 3); got shape {normal.shape}")
+    if depth.ndim != 2:
+        raise ValueError(f"depth must have shape (H, W); got shape {depth.shape}")
+    if depth.shape != normal.shape[:2]:
+        raise ValueError(
+            f"depth shape {depth.shape} does not match normal shape "
+            f"{normal.shape}; need depth (H, W) with normal (H, W, 3)"
+        )
+    H, W = depth.shape
+    if H == 0 or W == 0:
+        raise ValueError(f"image must be at least 1x1; got {H}x{W}")
+    for name, a in (("normal", normal), ("depth", depth)):
+        if not (np.issubdtype(a.dtype, np.floating) or np.issubdtype(a.dtype, np.integer)):
+            raise ValueError(f"{name} must be a real numeric array; got dtype {a.dtype}")
+    return normal, depth
+
+
+def _normalise(normal, depth):
+    """float32 copies: unit normals (0, 0, 1) and depth 1 where invalid."""
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        d = np.array(depth, _F32)
+        valid = np.isfinite(d)
+        valid &= d > 0
+        nx = np.array(normal[..., 0], _F32)
+        ny = np.array(normal[..., 1], _F32)
+        nz = np.array(normal[..., 2], _F32)
+        n2 = nx * nx
+        t = ny * ny
+        n2 += t
+        np.multiply(nz, nz, out=t)
+        n2 += t
+        ok = np.isfinite(n2)
+        if not ok.all():
+            # Finite components whose squares overflow: rescale those.
+            fin = np.isfinite(nx) & np.isfinite(ny) & np.isfinite(nz) & ~ok
+            if fin.any():
+                comp = np.stack((nx[fin], ny[fin], nz[fin]))
+                comp /= np.abs(comp).max(axis=0)
+                nx[fin], ny[fin], nz[fin] = comp
+                n2[fin] = (comp * comp).sum(axis=0)
+                ok |= fin
+        ok &= n2 > _F32(1e-12)
+        valid &= ok
+        if valid.all():
+            np.sqrt(n2, out=n2)
+            for a in (nx, ny, nz):
+                a /= n2
+        else:
+            inval = ~valid
+            n2[inval] = 1.0
+            np.sqrt(n2, out=n2)
+            for a in (nx, ny, nz):
+                a /= n2
+                a[inval] = 0.0
+            nz[inval] = 1.0
+            d[inval] = 1.0
+    return nx, ny, nz, d, valid
+
+
+def _check_int(x, name):
+    try:
+        ok = float(x) == int(x)
+    except (TypeError, ValueError, OverflowError):
+        ok = False
+    if not ok or int(x) < 0:
+        raise ValueError(f"{name} must be a non-negative integer; got {x!r}")
+    return int(x)
+
+
+def _check_float(x, name, lo=None, hi=None, lo_open=False):
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number; got {x!r}") from None
+    bad = not np.isfinite(v)
+    if lo is not None:
+        bad |= v <= lo if lo_open else v < lo
+    if hi is not None:
+        bad |= v > hi
+    if bad:
+        left = "(" if lo_open else "["
+        right = f"{hi}]" if hi is not None else "inf)"
+        raise ValueError(f"{name} must be finite and in {left}{lo}, {right}; got {x!r}")
+    return v
+
+
+def _prepare_importance(importance, shape, iterations):
+    if importance is None:
+        return None
+    imp = np.asarray(importance)
+    if imp.shape != shape:
+        raise ValueError(
+            f"importance must have shape {shape} (the depth map's); got shape {imp.shape}"
+        )
+    with np.errstate(invalid="ignore"):
+        imp = np.nan_to_num(np.asarray(imp, _F32), nan=0.0, posinf=1.0, neginf=0.0)
+        np.clip(imp, 0.0, 1.0, out=imp)
+        imp *= _F32(iterations)
+        return np.rint(imp).astype(np.int32)
+
+
+def _prepare_pixel_size(pixel_size, shape):
+    if pixel_size is None:
+        return None
+    p = np.asarray(pixel_size)
+    if p.ndim == 0:
+        v = float(p)
+        if not np.isfinite(v) or v <= 0:
+            raise ValueError(f"pixel_size must be finite and > 0; got {pixel_size!r}")
+        return _F32(v)
+    if p.shape != shape:
+        raise ValueError(
+            f"pixel_size must be a scalar or have shape {shape}; got shape {p.shape}"
+        )
+    return np.asarray(p, _F32)
+
+
+def _empty(H, W):
+    def z(*s):
+        return np.zeros((H, W) + s, _F32)
+    return Descriptor(
+        k1=z(), k2=z(), dir1=z(2), dir2=z(2), mean=z(), gaussian=z(),
+        tensor=z(3), gradient=z(2), silhouette=z(), crease=z(),
+        conductance=z(), valid=np.zeros((H, W), bool),
+    )
+
+
+def _smoothstep(x, edge0, edge1):
+    """In place on x (float32): 0 at edge0, 1 at edge1 (either order)."""
+    x -= _F32(edge0)
+    x *= _F32(1.0 / (edge1 - edge0))
+    np.clip(x, 0.0, 1.0, out=x)
+    t = x * x
+    x *= _F32(-2.0)
+    x += _F32(3.0)
+    x *= t
+    return x
+
+
+def _touches_background(valid):
+    """True where the 3x3 neighbourhood (edge-replicated) holds background."""
+    bg = ~valid
+    if not bg.any():
+        return bg
+    out = bg.copy()
+    out[:, 1:] |= bg[:, :-1]
+    out[:, :-1] |= bg[:, 1:]
+    rows = out.copy()
+    out[1:, :] |= rows[:-1, :]
+    out[:-1, :] |= rows[1:, :]
+    return out
+
+
+def _shift_slices(H, W, dr, dc, first):
+    """Slices for the pixel pairs (p, p + (dr, dc)); p's side if ``first``."""
+    if H - dr <= 0 or W - abs(dc) <= 0:
+        return None
+    if first:
+        rs = slice(0, H - dr)
+        cs = slice(0, W - dc) if dc >= 0 else slice(-dc, W)
+    else:
+        rs = slice(dr, H)
+        cs = slice(dc, W) if dc >= 0 else slice(0, W + dc)
+    return rs, cs
+
+
+def _sobel(a):
+    """Per-pixel Sobel derivatives (kernel / 8) along columns and rows of the
+    last two axes, edge-replicated. Returns (d/dcol, d/drow), float32."""
+    *lead, H, W = a.shape
+    p = np.empty(tuple(lead) + (H + 2, W + 2), _F32)
+    p[..., 1:-1, 1:-1] = a
+    p[..., 0, 1:-1] = a[..., 0, :]
+    p[..., -1, 1:-1] = a[..., -1, :]
+    p[..., :, 0] = p[..., :, 1]
+    p[..., :, -1] = p[..., :, -2]
+    # d/dcol: [1, 2, 1] down the rows, then a central difference.
+    s = p[..., :-2, :] + p[..., 2:, :]
+    s += p[..., 1:-1, :]
+    s += p[..., 1:-1, :]
+    dcol = s[..., :, 2:] - s[..., :, :-2]
+    # d/drow: [1, 2, 1] across the columns, then a central difference.
+    s = p[..., :, :-2] + p[..., :, 2:]
+    s += p[..., :, 1:-1]
+    s += p[..., :, 1:-1]
+    drow = s[..., 2:, :] - s[..., :-2, :]
+    del s, p
+    dcol *= _F32(0.125)
+    drow *= _F32(0.125)
+    return dcol, drow
