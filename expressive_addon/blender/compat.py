@@ -189,3 +189,60 @@ def set_keyframe_interpolation(idblock, interpolation='LINEAR'):
             n += 1
         fc.update()
     return n
+
+
+# --------------------------------------------------------------------------
+# The gpu module outside a window (background mode, the bpy module)
+
+def gpu_is_initialised():
+    """Whether the ``gpu`` module can create textures, framebuffers and shaders now."""
+    import gpu
+    try:
+        gpu.platform.backend_type_get()
+    except SystemError:
+        return False
+    return True
+
+
+def ensure_gpu():
+    """Make the ``gpu`` module usable for offscreen drawing, or raise RuntimeError saying why.
+
+    With a window the GPU is already initialised and nothing happens. In
+    background mode 5.x offers ``gpu.init()``. 4.5 has no such call: its GPU
+    module is initialised on first use by a render engine that needs it, so
+    this renders one 4x4 Workbench frame of a temporary scene (about 0.3 s,
+    once per process; the temporary scene, camera and object are removed).
+    """
+    import gpu
+    if gpu_is_initialised():
+        return
+    if hasattr(gpu, "init"):
+        try:
+            gpu.init()
+        except SystemError as exc:
+            raise RuntimeError("gpu.init() failed: %s" % exc) from exc
+    else:
+        _init_gpu_by_workbench_render()
+    if not gpu_is_initialised():
+        raise RuntimeError("the gpu module is still not initialised (background mode, "
+                           "Blender %s)" % bpy.app.version_string)
+
+
+def _init_gpu_by_workbench_render():
+    scene = bpy.data.scenes.new("~expressive_gpu_init")
+    cam = bpy.data.cameras.new("~expressive_gpu_init")
+    obj = bpy.data.objects.new("~expressive_gpu_init", cam)
+    try:
+        scene.collection.objects.link(obj)
+        scene.camera = obj
+        scene.render.engine = WORKBENCH
+        scene.render.resolution_x = scene.render.resolution_y = 4
+        scene.render.resolution_percentage = 100
+        bpy.ops.render.render(scene=scene.name)
+    except RuntimeError as exc:
+        raise RuntimeError("could not initialise the GPU through a Workbench render: %s"
+                           % exc) from exc
+    finally:
+        bpy.data.objects.remove(obj)
+        bpy.data.cameras.remove(cam)
+        bpy.data.scenes.remove(scene)
