@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
+from ..core import camera
 from . import compat, exr
 
 
@@ -269,6 +270,26 @@ def _read_aovs(channels, vl, aovs):
     return out
 
 
+def from_render_file(path, scene, frame=None):
+    """:class:`Passes` from a multilayer EXR that Blender rendered for ``scene``.
+
+    The file must hold the Normal, Depth and Combined passes of one view
+    layer (``view_layer.use_pass_normal`` and ``use_pass_z``). The camera is
+    taken from ``scene`` as it is now (call it at the frame that was rendered,
+    e.g. from a ``render_write`` handler).
+    """
+    channels, header = exr.read_channels(path)
+    layers = sorted({k.rsplit(".", 2)[0] for k in channels if k.endswith(".Normal.X")})
+    if not layers:
+        raise PassExportError("%r has no Normal pass: enable the Normal and Z passes of the view "
+                              "layer and render to multilayer OpenEXR" % path)
+    vl = layers[0]
+    frame = scene.frame_current if frame is None else int(frame)
+    names = {o.name: o.pass_index for o in renderable_objects(scene)}
+    return _assemble(channels, header, vl, _camera_info(scene), frame, compat.normalise_engine(
+        scene.render.engine), names)
+
+
 def _render_view_layer(scene):
     for vl in scene.view_layers:
         if vl.use:
@@ -318,10 +339,14 @@ def _camera_info(sc):
     m = np.eye(4)
     m[:3, :3] = rot
     m[:3, 3] = mw[:3, 3]
-    depsgraph = bpy.context.evaluated_depsgraph_get()
-    proj = np.array(cam.calc_matrix_camera(depsgraph, x=w_full, y=h_full,
-                                           scale_x=r.pixel_aspect_x, scale_y=r.pixel_aspect_y),
-                    dtype=np.float64)
+    # Computed from the camera data, not with calc_matrix_camera: no depsgraph
+    # is needed, so this is safe inside render handlers.
+    cd = cam.data
+    proj = camera.projection_matrix(
+        cd.type, lens=cd.lens, sensor_width=cd.sensor_width, sensor_height=cd.sensor_height,
+        sensor_fit=cd.sensor_fit, ortho_scale=cd.ortho_scale, shift_x=cd.shift_x,
+        shift_y=cd.shift_y, clip_start=cd.clip_start, clip_end=cd.clip_end, width=w_full,
+        height=h_full, aspect_x=r.pixel_aspect_x, aspect_y=r.pixel_aspect_y)
     if r.use_border and r.use_crop_to_border:
         x0 = int(round(r.border_min_x * w_full))
         x1 = int(round(r.border_max_x * w_full))

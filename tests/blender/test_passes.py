@@ -294,3 +294,24 @@ def test_relative_folder_needs_saved_file():
     reset()
     with pytest.raises(ValueError, match="not saved yet"):
         export.resolve_folder("//passes")
+
+
+@pytest.mark.parametrize("projection", ['PERSP', 'ORTHO'])
+@pytest.mark.parametrize("fit,size,shift,aspect", [
+    ('AUTO', (64, 48), (0, 0), (1, 1)), ('AUTO', (48, 64), (0.1, -0.2), (1, 1)),
+    ('HORIZONTAL', (50, 70), (0, 0.3), (1, 1)), ('VERTICAL', (80, 40), (-0.25, 0), (2, 1))])
+def test_projection_matrix_matches_blender(projection, fit, size, shift, aspect):
+    from expressive_addon.core import camera
+    scene = reset()
+    cam = add_camera(scene, projection, lens=35.0, ortho_scale=4.5)
+    cd = cam.data
+    cd.sensor_fit, cd.sensor_height, (cd.shift_x, cd.shift_y) = fit, 20.0, shift
+    cd.clip_start, cd.clip_end = 0.3, 250.0
+    ours = camera.projection_matrix(
+        projection, lens=cd.lens, sensor_width=cd.sensor_width, sensor_height=cd.sensor_height,
+        sensor_fit=fit, ortho_scale=cd.ortho_scale, shift_x=cd.shift_x, shift_y=cd.shift_y,
+        clip_start=cd.clip_start, clip_end=cd.clip_end, width=size[0], height=size[1],
+        aspect_x=aspect[0], aspect_y=aspect[1])
+    theirs = np.array(cam.calc_matrix_camera(bpy.context.evaluated_depsgraph_get(), x=size[0],
+                                             y=size[1], scale_x=aspect[0], scale_y=aspect[1]))
+    assert np.allclose(ours, theirs, rtol=1e-5, atol=1e-6), (ours, theirs)

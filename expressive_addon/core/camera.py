@@ -1,0 +1,58 @@
+"""Camera projection as Blender computes it, in NumPy (no bpy).
+
+Lets the passes of any frame be mapped to world units without a depsgraph,
+so it is safe in render handlers. Follows Blender's viewplane rules
+(``BKE_camera_params_compute_viewplane``): sensor fit, shift, pixel aspect.
+"""
+
+import numpy as np
+
+
+def projection_matrix(projection, *, lens, sensor_width, sensor_height, sensor_fit, ortho_scale,
+                      shift_x, shift_y, clip_start, clip_end, width, height,
+                      aspect_x=1.0, aspect_y=1.0):
+    """4x4 camera-to-clip matrix (OpenGL convention) for a ``width`` x ``height`` frame.
+
+    projection: 'PERSP' or 'ORTHO'; sensor_fit: 'AUTO', 'HORIZONTAL' or 'VERTICAL'.
+    """
+    if width <= 0 or height <= 0:
+        raise ValueError("projection_matrix needs a non-empty frame, got %sx%s" % (width, height))
+    xasp, yasp = width * aspect_x, height * aspect_y
+    if sensor_fit == 'AUTO':
+        fit = 'HORIZONTAL' if xasp >= yasp else 'VERTICAL'
+        sensor = sensor_width
+    else:
+        fit = sensor_fit
+        sensor = sensor_width if fit == 'HORIZONTAL' else sensor_height
+    if projection == 'ORTHO':
+        pixsize = ortho_scale
+    elif projection == 'PERSP':
+        pixsize = sensor * clip_start / lens
+    else:
+        raise ValueError("unsupported projection %r" % (projection,))
+    viewfac = xasp if fit == 'HORIZONTAL' else yasp
+    pixsize /= viewfac
+    xmin = -0.5 * xasp + shift_x * viewfac
+    xmax = 0.5 * xasp + shift_x * viewfac
+    ymin = -0.5 * yasp + shift_y * viewfac
+    ymax = 0.5 * yasp + shift_y * viewfac
+    xmin, xmax, ymin, ymax = (v * pixsize for v in (xmin, xmax, ymin, ymax))
+    n, f = clip_start, clip_end
+    m = np.zeros((4, 4))
+    if projection == 'PERSP':
+        m[0, 0] = 2 * n / (xmax - xmin)
+        m[1, 1] = 2 * n / (ymax - ymin)
+        m[0, 2] = (xmax + xmin) / (xmax - xmin)
+        m[1, 2] = (ymax + ymin) / (ymax - ymin)
+        m[2, 2] = -(f + n) / (f - n)
+        m[2, 3] = -2 * f * n / (f - n)
+        m[3, 2] = -1.0
+    else:
+        m[0, 0] = 2 / (xmax - xmin)
+        m[1, 1] = 2 / (ymax - ymin)
+        m[0, 3] = -(xmax + xmin) / (xmax - xmin)
+        m[1, 3] = -(ymax + ymin) / (ymax - ymin)
+        m[2, 2] = -2 / (f - n)
+        m[2, 3] = -(f + n) / (f - n)
+        m[3, 3] = 1.0
+    return m
