@@ -10,7 +10,8 @@ __version__ = "0.1.0"
 
 def _modules():
     from .ui import properties, operators, panels
-    return (properties, operators, panels)
+    from .blender import render_hooks
+    return (properties, operators, panels, render_hooks)
 
 
 def register():

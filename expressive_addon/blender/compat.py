@@ -46,6 +46,12 @@ def set_multilayer_exr(image_settings):
     image_settings.exr_codec = 'ZIP'
 
 
+def is_multilayer_exr(image_settings):
+    if IS_5 and image_settings.media_type != 'MULTI_LAYER_IMAGE':
+        return False
+    return image_settings.file_format == 'OPEN_EXR_MULTILAYER'
+
+
 def set_eevee_samples(scene, samples):
     scene.eevee.taa_render_samples = int(samples)
 

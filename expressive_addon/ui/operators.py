@@ -4,7 +4,7 @@ import bpy
 
 import time
 
-from ..blender import descriptor_frames, export, passes
+from ..blender import descriptor_frames, export, passes, render_hooks
 
 
 def _export_args(scene):
@@ -168,7 +168,24 @@ descriptor into float images (Image Editor: "Expressive Curvature", "Expressive 
         return {'FINISHED'}
 
 
-CLASSES = (EXPRESSIVE_OT_export_passes, EXPRESSIVE_OT_compute_descriptor)
+class EXPRESSIVE_OT_setup_render_output(bpy.types.Operator):
+    """Enable the Normal and Z passes and OpenEXR MultiLayer output, which the per-frame
+descriptor on render needs"""
+    bl_idname = "expressive.setup_render_output"
+    bl_label = "Set Up Render Output"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    def execute(self, context):
+        scene = context.scene
+        before = render_hooks.check_render_setup(scene)
+        render_hooks.prepare_render_setup(scene)
+        self.report({'INFO'}, "Render output ready for the descriptor: " + (
+            "; ".join(before) if before else "nothing needed changing"))
+        return {'FINISHED'}
+
+
+CLASSES = (EXPRESSIVE_OT_export_passes, EXPRESSIVE_OT_compute_descriptor,
+           EXPRESSIVE_OT_setup_render_output)
 
 
 def register():

@@ -59,6 +59,14 @@ class EXPRESSIVE_PT_descriptor(bpy.types.Panel):
         elif st.importance_mode == 'IMAGE':
             layout.prop(st, "importance_image")
         layout.operator("expressive.compute_descriptor", icon='SHADING_RENDERED')
+        layout.prop(st, "descriptor_on_render")
+        if st.descriptor_on_render:
+            from ..blender import render_hooks
+            problems = render_hooks.check_render_setup(context.scene)
+            for msg in problems:
+                layout.label(text=msg[:1].upper() + msg[1:], icon='ERROR')
+            if problems:
+                layout.operator("expressive.setup_render_output")
 
 
 CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_descriptor, EXPRESSIVE_PT_output)

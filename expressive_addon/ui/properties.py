@@ -81,6 +81,13 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
         name="Falloff", description="Depth range over which detail fades to the full scale",
         default=2.0, min=0.001, subtype='DISTANCE', unit='LENGTH',
     )
+    descriptor_on_render: BoolProperty(
+        name="Descriptor on Render",
+        description="While rendering (F12, animation, or blender -b -a), write each frame's "
+                    "descriptor as descriptor.<frame>.exr into the output folder. Needs the "
+                    "Normal and Z passes and OpenEXR MultiLayer output",
+        default=False,
+    )
     export_descriptor: BoolProperty(
         name="Descriptor AOVs",
         description="Also write the descriptor (k1, k2, directions, mean, Gaussian, tensor, "

@@ -1,0 +1,102 @@
+"""Per-frame descriptor during Blender's own renders (F12, Ctrl+F12, ``blender -b -a``).
+
+When ``scene.expressive.descriptor_on_render`` is on, every frame Blender
+writes as a multilayer EXR with Normal and Z passes gets its descriptor
+written beside it into the Expressive output folder as
+``descriptor.<frame>.exr`` (passes + descriptor AOVs). This works per frame,
+so a farm that splits the frame range over machines gets the same files.
+The handler only reads the written file and writes its own: it never changes
+the scene, and an error is reported (once per render) without stopping it.
+"""
+
+import os
+
+import bpy
+
+from . import compat, descriptor_frames, exr, export, passes
+
+_state = {"reported": set()}
+
+
+def _report(msg):
+    if msg not in _state["reported"]:
+        _state["reported"].add(msg)
+        print("Expressive: " + msg)
+
+
+def output_path(scene, frame):
+    folder = export.resolve_folder(scene.expressive.output_dir)
+    return exr.frame_path(folder, frame, "descriptor")
+
+
+def descriptor_for_written_frame(scene, frame=None):
+    """Compute and write the descriptor of the frame Blender just wrote. Returns the path or None."""
+    st = scene.expressive
+    frame = scene.frame_current if frame is None else frame
+    src = scene.render.frame_path(frame=frame)
+    if not os.path.exists(src):
+        raise FileNotFoundError("Blender's output %r for frame %d is missing" % (src, frame))
+    out = output_path(scene, frame)
+    if os.path.exists(out) and not st.overwrite:
+        _report("kept existing %s (enable Overwrite to replace it)" % out)
+        return None
+    p = passes.from_render_file(src, scene, frame)
+    export.check_writable(os.path.dirname(out))
+    extra, meta = descriptor_frames.aov_layers(p, descriptor_frames.DescriptorSettings.from_scene(scene))
+    return p.save(out, extra, meta)
+
+
+@bpy.app.handlers.persistent
+def _on_render_write(scene, *_args):
+    st = getattr(scene, "expressive", None)
+    if st is None or not st.descriptor_on_render:
+        return
+    try:
+        path = descriptor_for_written_frame(scene)
+        if path:
+            print("Expressive: wrote %s" % path)
+    except (ValueError, OSError, RuntimeError) as exc:
+        _report("descriptor of frame %d not written: %s" % (scene.frame_current, exc))
+
+
+@bpy.app.handlers.persistent
+def _on_render_init(scene, *_args):
+    _state["reported"].clear()
+
+
+def check_render_setup(scene):
+    """Problems that stop the per-frame descriptor, as a list of messages (empty: ready)."""
+    problems = []
+    vl = next((v for v in scene.view_layers if v.use), None)
+    if vl is None or not (vl.use_pass_normal and vl.use_pass_z):
+        problems.append("enable the Normal and Z passes of the view layer")
+    if not compat.is_multilayer_exr(scene.render.image_settings):
+        problems.append("set the output format to OpenEXR MultiLayer")
+    return problems
+
+
+def prepare_render_setup(scene):
+    """Enable what :func:`check_render_setup` asks for (an explicit user action)."""
+    for vl in scene.view_layers:
+        if vl.use:
+            vl.use_pass_normal = True
+            vl.use_pass_z = True
+    if not compat.is_multilayer_exr(scene.render.image_settings):
+        compat.set_multilayer_exr(scene.render.image_settings)
+
+
+HANDLERS = (("render_write", _on_render_write), ("render_init", _on_render_init))
+
+
+def register():
+    for name, fn in HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        if fn not in lst:
+            lst.append(fn)
+
+
+def unregister():
+    for name, fn in HANDLERS:
+        lst = getattr(bpy.app.handlers, name)
+        while fn in lst:
+            lst.remove(fn)
