@@ -3,14 +3,15 @@
 import numpy as np
 
 from ..core import aov, descriptor, importance
-from . import images
+from . import descriptor_backend, images
 
 
 class DescriptorSettings:
     """Plain parameters of the descriptor, taken from ``scene.expressive`` or given directly."""
 
     def __init__(self, foreshortening=0.4, iterations=10, units='PIXEL', importance_mode='NONE',
-                 importance_image=None, focus_distance=5.0, focus_falloff=2.0):
+                 importance_image=None, focus_distance=5.0, focus_falloff=2.0, backend='NUMPY'):
+        self.backend = backend
         self.foreshortening = float(foreshortening)
         self.iterations = int(iterations)
         self.units = units
@@ -23,7 +24,7 @@ class DescriptorSettings:
     def from_scene(cls, scene):
         st = scene.expressive
         return cls(st.foreshortening, st.iterations, st.units, st.importance_mode,
-                   st.importance_image, st.focus_distance, st.focus_falloff)
+                   st.importance_image, st.focus_distance, st.focus_falloff, st.backend)
 
     def metadata(self):
         return {"descriptor": {
@@ -46,20 +47,30 @@ def importance_map(passes, settings):
     raise ValueError("unknown importance mode %r" % (mode,))
 
 
-def compute(passes, settings):
-    """Run :func:`core.descriptor.compute` on ``passes`` with ``settings``."""
+def compute_with_report(passes, settings, backend=None):
+    """``(descriptor, backend_used, message)`` for ``passes`` with ``settings``.
+
+    ``backend`` overrides ``settings.backend`` ('AUTO', 'NUMPY' or 'GPU');
+    the message says which backend ran and why (see :mod:`descriptor_backend`).
+    """
     pixel_size = passes.pixel_size if settings.units == 'WORLD' else None
-    return descriptor.compute(passes.normal, passes.depth,
-                              foreshortening=settings.foreshortening,
-                              iterations=settings.iterations,
-                              importance=importance_map(passes, settings),
-                              pixel_size=pixel_size)
+    return descriptor_backend.compute(
+        passes.normal, passes.depth, backend=backend or settings.backend,
+        foreshortening=settings.foreshortening, iterations=settings.iterations,
+        importance=importance_map(passes, settings), pixel_size=pixel_size)
 
 
-def aov_layers(passes, settings):
+def compute(passes, settings, backend=None):
+    """The :class:`core.descriptor.Descriptor` of ``passes`` with ``settings``."""
+    return compute_with_report(passes, settings, backend)[0]
+
+
+def aov_layers(passes, settings, backend=None):
     """``(layers, metadata)`` of the descriptor, for :meth:`Passes.save`."""
-    desc = compute(passes, settings)
-    return aov.descriptor_layers(desc), settings.metadata()
+    desc, used, _msg = compute_with_report(passes, settings, backend)
+    meta = settings.metadata()
+    meta["descriptor"]["backend"] = used
+    return aov.descriptor_layers(desc), meta
 
 
 #: Blender images filled by :func:`store_images`: name -> (fields, colour data?)

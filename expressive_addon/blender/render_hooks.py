@@ -42,7 +42,10 @@ def descriptor_for_written_frame(scene, frame=None):
         return None
     p = passes.from_render_file(src, scene, frame)
     export.check_writable(os.path.dirname(out))
-    extra, meta = descriptor_frames.aov_layers(p, descriptor_frames.DescriptorSettings.from_scene(scene))
+    # NumPy inside render handlers: the GPU module may not be used from the
+    # render thread, and starting it on 4.5 would need a render of its own.
+    extra, meta = descriptor_frames.aov_layers(
+        p, descriptor_frames.DescriptorSettings.from_scene(scene), backend='NUMPY')
     return p.save(out, extra, meta)
 
 

@@ -152,7 +152,7 @@ descriptor into float images (Image Editor: "Expressive Curvature", "Expressive 
             p = passes.render_passes(scene, engine=engine, samples=samples)
             wm.progress_update(1)
             settings = descriptor_frames.DescriptorSettings.from_scene(scene)
-            desc = descriptor_frames.compute(p, settings)
+            desc, used, backend_msg = descriptor_frames.compute_with_report(p, settings)
             wm.progress_update(2)
             imgs = descriptor_frames.store_images(desc)
         except (ValueError, OSError, RuntimeError) as exc:
@@ -162,8 +162,10 @@ descriptor into float images (Image Editor: "Expressive Curvature", "Expressive 
             wm.progress_end()
         for msg in p.warnings:
             self.report({'WARNING'}, msg)
-        self.report({'INFO'}, "Descriptor of frame %d (%dx%d) in %.1f s: images %s" % (
-            p.frame, p.shape[1], p.shape[0], time.perf_counter() - t0,
+        if used != settings.backend and settings.backend != 'AUTO':
+            self.report({'WARNING'}, backend_msg)
+        self.report({'INFO'}, "Descriptor of frame %d (%dx%d, %s) in %.1f s: images %s" % (
+            p.frame, p.shape[1], p.shape[0], backend_msg, time.perf_counter() - t0,
             ", ".join(repr(i.name) for i in imgs.values())))
         return {'FINISHED'}
 

@@ -49,6 +49,7 @@ class EXPRESSIVE_PT_descriptor(bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         st = context.scene.expressive
+        layout.prop(st, "backend")
         layout.prop(st, "foreshortening")
         layout.prop(st, "iterations")
         layout.prop(st, "units")

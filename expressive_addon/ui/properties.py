@@ -52,6 +52,16 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
                     "fewer show fine detail. Detail follows the on-screen size of objects",
         default=10, min=0, soft_max=60,
     )
+    backend: EnumProperty(
+        name="Backend",
+        description="Where the descriptor is computed",
+        items=[('AUTO', "Automatic", "The GPU module on a hardware GPU, NumPy otherwise "
+                "(a software OpenGL rasteriser is slower than NumPy)"),
+               ('NUMPY', "CPU (NumPy)", "The NumPy reference implementation"),
+               ('GPU', "GPU", "Blender's gpu module (OpenGL/Vulkan/Metal shaders); falls back to "
+                "NumPy with a warning when no GPU context is available")],
+        default='AUTO',
+    )
     units: EnumProperty(
         name="Units",
         description="Units of the curvature images",

@@ -82,3 +82,19 @@ def test_importance_image_missing_is_a_clear_error(sphere_scene):
     bad = descriptor_frames.DescriptorSettings(importance_mode='IMAGE')
     with pytest.raises(ValueError, match="no importance image"):
         descriptor_frames.compute(p, bad)
+
+
+@pytest.mark.render
+def test_gpu_backend_matches_numpy_on_rendered_passes(sphere_scene):
+    scene = sphere_scene('PERSP', 'CYCLES')
+    p = passes.render_passes(scene, samples=1)
+    s = descriptor_frames.DescriptorSettings(foreshortening=0.4, iterations=10)
+    ref, used_np, _ = descriptor_frames.compute_with_report(p, s, backend='NUMPY')
+    gpu, used, msg = descriptor_frames.compute_with_report(p, s, backend='GPU')
+    assert used_np == 'NUMPY' and msg
+    if used != 'GPU':
+        pytest.skip("no GPU context here: " + msg)
+    assert np.array_equal(gpu.valid, ref.valid)
+    scale = np.abs(ref.k1).max()
+    assert np.abs(gpu.mean - ref.mean).max() <= 1e-3 * scale
+    assert np.median(np.abs(gpu.k1 - ref.k1)) <= 1e-5 * scale
