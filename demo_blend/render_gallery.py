@@ -11,7 +11,14 @@ For every demo scene it writes, into ``--out``:
 * ``<scene>_beauty.png``  the render (sRGB display of scene-linear RGBA);
 * ``<scene>_normal.png``  camera-space normals as colour, (n + 1) / 2;
 * ``<scene>_depth.png``   view-axis depth as grey (near white, background black);
-* ``passes/<scene>.<frame>.exr``  the float passes as a multilayer EXR.
+* ``<scene>_descriptor.png``  the view-dependent curvature descriptor (thesis
+  fig. 4.7 colours: convex blue, concave orange, silhouettes and creases black);
+* ``<scene>_descriptor_far.png``  the same with the camera twice as far, drawn
+  with the same colour scale: the automatic level of detail drops fine detail;
+* ``<scene>_descriptor_importance.png``  with a focus-distance importance map:
+  full detail at the nearest part, the coarse scale further away (fig. 4.7 right);
+* ``passes/<scene>.<frame>.exr``  the float passes and descriptor AOVs (multilayer EXR);
+* ``index.html``  a contact sheet of all images.
 
 Existing files in ``--out`` are replaced (the folder is the gallery's own).
 """
@@ -26,13 +33,64 @@ if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 import bpy  # noqa: E402
+import numpy as np  # noqa: E402
+from mathutils import Vector  # noqa: E402
 
 from demo_blend import build_demos  # noqa: E402
-from expressive_addon.blender import exr, images, passes  # noqa: E402
-from expressive_addon.core import visualise  # noqa: E402
+from expressive_addon.blender import descriptor_frames, exr, images, passes  # noqa: E402
+from expressive_addon.core import aov, descriptor, visualise  # noqa: E402
 
 #: (scene, frames) shown in the gallery.
 GALLERY = [("relief", [1]), ("wavy", [1]), ("turntable", [1, 7]), ("deforming", [13])]
+
+
+#: Descriptor settings of the gallery (pixel units: the automatic level of detail).
+DESCRIPTOR = dict(foreshortening=0.4, iterations=10)
+
+
+def _view_scale(desc):
+    """Colour scale of the descriptor view: the 90th percentile of |H| on smooth pixels.
+
+    (Scenes that are mostly flat have a tiny median, which would saturate everything.)
+    """
+    smooth = desc.valid & (desc.conductance > 0)
+    return float(np.percentile(np.abs(desc.mean[smooth]), 90)) if smooth.any() else 1.0
+
+
+def pull_back(scene, distance):
+    """Move the scene camera ``distance`` further back along its view axis."""
+    cam = scene.camera
+    back = cam.matrix_world.to_3x3() @ Vector((0.0, 0.0, 1.0))
+    cam.location = cam.location + back.normalized() * distance
+
+
+def descriptor_views(name, p, scene, frame, out_dir, percentage, samples, engine):
+    """The descriptor near, far (same colour scale) and with an importance map."""
+    settings = descriptor_frames.DescriptorSettings(**DESCRIPTOR)
+    near = descriptor_frames.compute(p, settings)
+    scale = _view_scale(near)
+    files = [images.write_png(os.path.join(out_dir, name + "_descriptor.png"),
+                              descriptor.visualise(near, scale=scale))]
+    d = p.depth[p.coverage]
+    focus_near, far_depth = float(np.percentile(d, 5)), float(np.percentile(d, 95))
+    imp = descriptor_frames.DescriptorSettings(
+        importance_mode='DEPTH', focus_distance=focus_near,
+        focus_falloff=max(far_depth - focus_near, 1e-3), foreshortening=0.4, iterations=40)
+    files.append(images.write_png(os.path.join(out_dir, name + "_descriptor_importance.png"),
+                                  descriptor.visualise(descriptor_frames.compute(p, imp), scale=scale)))
+    h, w = p.shape
+    centre = p.depth[h // 2, w // 2] if p.coverage[h // 2, w // 2] else float(np.median(d))
+    loc = scene.camera.location.copy()
+    pull_back(scene, float(centre))
+    try:
+        far_p = passes.render_passes(scene, frame, engine=engine, samples=samples,
+                                     resolution_percentage=percentage)
+    finally:
+        scene.camera.location = loc
+    far = descriptor_frames.compute(far_p, settings)
+    files.append(images.write_png(os.path.join(out_dir, name + "_descriptor_far.png"),
+                                  descriptor.visualise(far, scale=scale)))
+    return near, files
 
 
 def render_scene(name, frames, out_dir, blend_dir, percentage, samples, engine, log):
@@ -51,12 +109,44 @@ def render_scene(name, frames, out_dir, blend_dir, percentage, samples, engine, 
                              visualise.normal_rgb(p.normal, p.coverage)),
             images.write_png(os.path.join(out_dir, stem + "_depth.png"),
                              visualise.depth_grey(p.depth, p.coverage)),
-            p.save(exr.frame_path(os.path.join(out_dir, "passes"), frame, name)),
         ]
+        if frame == frames[0]:
+            desc, files = descriptor_views(stem, p, scene, frame, out_dir, percentage, samples,
+                                           engine)
+            written += files
+        else:
+            desc = descriptor_frames.compute(p, descriptor_frames.DescriptorSettings(**DESCRIPTOR))
+            written.append(images.write_png(os.path.join(out_dir, stem + "_descriptor.png"),
+                                            descriptor.visualise(desc, scale=_view_scale(desc))))
+        written.append(p.save(exr.frame_path(os.path.join(out_dir, "passes"), frame, name),
+                              aov.descriptor_layers(desc), {"descriptor": DESCRIPTOR}))
         for w in p.warnings:
             log("  warning: " + w)
         log("  %s frame %d: %dx%d, %.1f s" % (name, frame, p.shape[1], p.shape[0], time.time() - t0))
     return written
+
+
+def write_index(out_dir, files):
+    """``index.html``: a contact sheet of the PNGs, one row per scene."""
+    import html
+    pngs = [os.path.relpath(f, out_dir) for f in files if f.endswith(".png")]
+    rows = {}
+    for f in pngs:
+        rows.setdefault(f.split("_")[0], []).append(f)
+    parts = ["<!doctype html><html><head><meta charset='utf-8'><title>Expressive Rendering "
+             "gallery</title><style>body{font-family:sans-serif;background:#222;color:#eee}"
+             "figure{display:inline-block;margin:4px}img{width:240px}"
+             "figcaption{font-size:12px}</style></head><body><h1>Expressive Rendering gallery</h1>"]
+    for scene, items in rows.items():
+        parts.append("<h2>%s</h2>" % html.escape(scene))
+        for f in items:
+            parts.append("<figure><img src='%s' alt='%s'><figcaption>%s</figcaption></figure>"
+                         % (html.escape(f), html.escape(f), html.escape(f[:-4])))
+    parts.append("</body></html>")
+    path = os.path.join(out_dir, "index.html")
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write("\n".join(parts))
+    return path
 
 
 def main(argv=None):
@@ -88,6 +178,7 @@ def main(argv=None):
         log("[%d/%d] %s" % (i + 1, len(todo), name))
         written += render_scene(name, frames, args.out, args.blend_dir, args.percentage,
                                 args.samples, args.engine, log)
+    written.append(write_index(args.out, written))
     log("wrote %d files into %s" % (len(written), args.out))
     return written
 
