@@ -109,48 +109,6 @@ def compositor_tree(scene):
     return scene.node_tree if scene.use_nodes else None
 
 
-def compositor_state(scene):
-    """What must be put back after a temporary compositor."""
-    if IS_5:
-        return {"group": scene.compositing_node_group}
-    return {"use_nodes": scene.use_nodes}
-
-
-def new_compositor_tree(scene, name):
-    """Give ``scene`` a fresh, empty compositor tree and return (tree, output_socket_owner).
-
-    On 4.5 the scene owns one tree; callers must have saved it beforehand
-    (we never modify the user's tree: see ``passes``). On 5.x a new node group
-    is created and assigned. The returned ``output`` node takes the final image
-    on its first input.
-    """
-    if IS_5:
-        tree = bpy.data.node_groups.new(name, 'CompositorNodeTree')
-        tree.interface.new_socket("Image", in_out='OUTPUT', socket_type='NodeSocketColor')
-        out = tree.nodes.new('NodeGroupOutput')
-        scene.compositing_node_group = tree
-        return tree, out
-    scene.use_nodes = True
-    tree = scene.node_tree
-    tree.nodes.clear()
-    out = tree.nodes.new('CompositorNodeComposite')
-    return tree, out
-
-
-def restore_compositor(scene, state, temp_tree):
-    if IS_5:
-        scene.compositing_node_group = state["group"]
-        if temp_tree is not None and temp_tree.name in bpy.data.node_groups:
-            bpy.data.node_groups.remove(temp_tree)
-    else:
-        scene.use_nodes = state["use_nodes"]
-
-
-def use_compositor_for_render(scene, enable=True):
-    """Whether the final render runs the compositor (post-processing toggle)."""
-    scene.render.use_compositing = enable
-
-
 # --------------------------------------------------------------------------
 # Node trees of materials and worlds
 
@@ -252,3 +210,30 @@ def _init_gpu_by_workbench_render():
         bpy.data.objects.remove(obj)
         bpy.data.cameras.remove(cam)
         bpy.data.scenes.remove(scene)
+
+
+# --------------------------------------------------------------------------
+# Application handlers
+
+def remove_handler_at_exit(handlers, fn):
+    """Take ``fn`` out of the ``bpy.app.handlers`` list ``handlers`` when Python exits.
+
+    bpy 4.5 used as a Python module never exits (it waits forever after the
+    script) while any Python function is still in a handler list such as
+    ``frame_change_post``, even one never called; bpy 5.x exits. A script
+    that registers the add-on and does not unregister it would hang, so an
+    ``atexit`` hook removes the handler first (it runs before bpy's own exit
+    code). Harmless on every version. Returns the hook, for
+    ``atexit.unregister``.
+    """
+    import atexit
+
+    def _remove():
+        try:
+            while fn in handlers:
+                handlers.remove(fn)
+        except Exception:  # interpreter shutting down: nothing left to protect
+            pass
+
+    atexit.register(_remove)
+    return _remove
