@@ -48,6 +48,21 @@ def frame_list(scene, mode="CURRENT", start=None, end=None, step=None):
     return list(range(start, end + 1, step))
 
 
+def export_frame(scene, frame, path, *, engine=None, samples=None, resolution_percentage=None,
+                 overwrite=False, descriptor=None):
+    """Render one frame's passes (and descriptor AOVs) into ``path``; no up-front checks.
+
+    Returns ``(written_path or None, warnings)``; None when the file existed
+    and ``overwrite`` is off (the file is kept).
+    """
+    if os.path.exists(path) and not overwrite:
+        return None, []
+    p = passes.render_passes(scene, frame, engine=engine, samples=samples,
+                             resolution_percentage=resolution_percentage)
+    extra, meta = (None, None) if descriptor is None else descriptor_frames.aov_layers(p, descriptor)
+    return p.save(path, extra, meta), p.warnings
+
+
 def export_frames(scene, frames, folder, *, prefix="passes", engine=None, samples=None,
                   resolution_percentage=None, overwrite=False, descriptor=None, progress=None,
                   cancelled=None):
@@ -69,14 +84,11 @@ def export_frames(scene, frames, folder, *, prefix="passes", engine=None, sample
         if cancelled is not None and cancelled():
             raise ExportCancelled(written)
         path = exr.frame_path(folder, frame, prefix)
-        if os.path.exists(path) and not overwrite:
-            skipped.append(path)
-        else:
-            p = passes.render_passes(scene, frame, engine=engine, samples=samples,
-                                     resolution_percentage=resolution_percentage)
-            extra, meta = (None, None) if descriptor is None else descriptor_frames.aov_layers(p, descriptor)
-            written.append(p.save(path, extra, meta))
-            warnings.extend(p.warnings)
+        done, warn = export_frame(scene, frame, path, engine=engine, samples=samples,
+                                  resolution_percentage=resolution_percentage,
+                                  overwrite=overwrite, descriptor=descriptor)
+        (written if done else skipped).append(path)
+        warnings.extend(warn)
         if progress is not None:
             progress(i + 1, len(frames), frame)
     return written, skipped, warnings
