@@ -186,8 +186,64 @@ descriptor on render needs"""
         return {'FINISHED'}
 
 
+class EXPRESSIVE_OT_object_curvature(bpy.types.Operator):
+    """Estimate per-vertex principal curvatures of the selected meshes (shape keys and modifiers
+applied) into mesh attributes expressive_k1, expressive_k2, expressive_mean, expressive_dir1,
+expressive_dir2, for Attribute nodes in materials"""
+    bl_idname = "expressive.object_curvature"
+    bl_label = "Compute Object Curvature"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    follow_animation: bpy.props.BoolProperty(
+        name="Follow Animation",
+        description="Also recompute on every frame change (sets the objects' Follow Deformation); "
+                    "left unset, each object keeps its own setting",
+        default=False,
+    )
+
+    @classmethod
+    def poll(cls, context):
+        if not any(o.type == 'MESH' for o in getattr(context, "selected_objects", None) or ()):
+            cls.poll_message_set("Select a mesh object")
+            return False
+        return True
+
+    def execute(self, context):
+        from ..blender import object_curvature
+        t0 = time.perf_counter()
+        set_follow = self.properties.is_property_set("follow_animation")
+        depsgraph = context.evaluated_depsgraph_get()
+        done, warnings, skipped = [], [], 0
+        for ob in sorted(context.selected_objects, key=lambda o: o.name):
+            if ob.type != 'MESH':
+                warnings.append("Skipped %r (%s): not a mesh, convert it to a mesh first"
+                                % (ob.name, ob.type.title()))
+                skipped += 1
+                continue
+            try:
+                res = object_curvature.write_attributes(ob, depsgraph)
+            except ValueError as exc:
+                warnings.append("Skipped %r: %s" % (ob.name, exc))
+                skipped += 1
+                continue
+            if set_follow:
+                ob.expressive_follow = self.follow_animation
+            done.append(res)
+            warnings.extend(res.warnings)
+        if not done:
+            self.report({'ERROR'}, "; ".join(warnings) or "No mesh object selected")
+            return {'CANCELLED'}
+        for msg in warnings:
+            self.report({'WARNING'}, msg)
+        self.report({'INFO'}, "Object curvature of %d mesh(es), %d vertices, %d triangles, in %.2f s%s" % (
+            len(done), sum(r.n_vertices for r in done), sum(r.n_triangles for r in done),
+            time.perf_counter() - t0, "; %d object(s) skipped" % skipped if skipped else ""))
+        return {'FINISHED'}
+
+
 CLASSES = (EXPRESSIVE_OT_export_passes, EXPRESSIVE_OT_compute_descriptor,
-           EXPRESSIVE_OT_setup_render_output)
+           EXPRESSIVE_OT_setup_render_output,
+           EXPRESSIVE_OT_object_curvature)
 
 
 def register():

@@ -70,7 +70,31 @@ class EXPRESSIVE_PT_descriptor(bpy.types.Panel):
                 layout.operator("expressive.setup_render_output")
 
 
-CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_descriptor, EXPRESSIVE_PT_output)
+class EXPRESSIVE_PT_object_curvature(bpy.types.Panel):
+    bl_label = "Object Curvature"
+    bl_idname = "EXPRESSIVE_PT_object_curvature"
+    bl_parent_id = "EXPRESSIVE_PT_main"
+    bl_space_type = 'PROPERTIES'
+    bl_region_type = 'WINDOW'
+    bl_context = "render"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        ob = context.active_object
+        if ob is not None and ob.type == 'MESH':
+            layout.prop(ob, "expressive_follow")
+        else:
+            layout.label(text="The active object is not a mesh", icon='INFO')
+        layout.operator("expressive.object_curvature", icon='MESH_DATA')
+        col = layout.column(align=True)
+        col.label(text="Attribute node names: expressive_k1, _k2, _mean,")
+        col.label(text="_dir1, _dir2 (object space, 1/unit, convex > 0)")
+
+
+CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_descriptor, EXPRESSIVE_PT_output,
+           EXPRESSIVE_PT_object_curvature)
 
 
 def register():

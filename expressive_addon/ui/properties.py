@@ -113,9 +113,22 @@ def register():
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     bpy.types.Scene.expressive = PointerProperty(type=ExpressiveSettings)
+    bpy.types.Object.expressive_follow = BoolProperty(
+        name="Follow Deformation",
+        description="Recompute this mesh's object curvature attributes (expressive_k1, ...) "
+                    "on every frame change, animation renders included, so they follow shape "
+                    "keys, armatures and other deformation. Costs one curvature estimate per "
+                    "frame; for renders from the interface enable Render > Lock Interface",
+        default=False,
+    )
+    from ..blender import object_curvature
+    object_curvature.add_handler()
 
 
 def unregister():
+    from ..blender import object_curvature
+    object_curvature.remove_handler()
+    del bpy.types.Object.expressive_follow
     del bpy.types.Scene.expressive
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)
