@@ -4,7 +4,7 @@ import bpy
 
 import time
 
-from ..blender import descriptor_frames, export, passes, render_hooks
+from ..blender import descriptor_frames, export, exr, passes, render_hooks
 
 
 def _export_args(scene):
@@ -49,11 +49,11 @@ class EXPRESSIVE_OT_export_passes(bpy.types.Operator):
     def _step(self, context):
         """Export one frame; returns False when all are done."""
         frame = self._frames[self._i]
-        w, s, warn = export.export_frames(
-            self._scene, [frame], self._folder, engine=self._engine, samples=self._samples,
+        path = exr.frame_path(self._folder, frame)
+        done, warn = export.export_frame(
+            self._scene, frame, path, engine=self._engine, samples=self._samples,
             overwrite=self._overwrite, descriptor=self._descriptor)
-        self._written += w
-        self._skipped += s
+        (self._written if done else self._skipped).append(path)
         self._warnings += warn
         self._i += 1
         context.window_manager.progress_update(self._i)
