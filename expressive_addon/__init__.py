@@ -7,6 +7,8 @@ usable from plain Python. ``register``/``unregister`` load the Blender layer.
 
 __version__ = "0.1.0"
 
+_registered = []
+
 
 def _modules():
     from .ui import properties, operators, panels
@@ -14,11 +16,28 @@ def _modules():
     return (properties, operators, panels, render_hooks)
 
 
+def _unregister_at_exit():
+    # bpy 4.5 used as a Python module never exits while Python classes or
+    # handlers are registered; take ours out before its exit code runs.
+    if _registered:
+        try:
+            unregister()
+        except Exception:  # interpreter shutting down: nothing left to protect
+            pass
+
+
 def register():
+    import atexit
     for mod in _modules():
         mod.register()
+    if not _registered:
+        atexit.register(_unregister_at_exit)
+    _registered.append(True)
 
 
 def unregister():
+    import atexit
     for mod in reversed(_modules()):
         mod.unregister()
+    _registered.clear()
+    atexit.unregister(_unregister_at_exit)
