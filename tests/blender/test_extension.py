@@ -77,3 +77,13 @@ def test_install_enable_disable_cleanly(built_zip, tmp_path):
     res = subprocess.run([sys.executable, str(script), built_zip], capture_output=True, text=True,
                          env=env, timeout=300)
     assert res.returncode == 0 and "CLEAN" in res.stdout, res.stdout[-3000:] + res.stderr[-3000:]
+
+
+def test_script_that_leaves_the_addon_registered_still_exits(tmp_path):
+    # bpy 4.5 as a module hangs at exit while Python classes or handlers are
+    # registered; the add-on unregisters itself at exit.
+    script = tmp_path / "leave_registered.py"
+    script.write_text("import sys; sys.path.insert(0, %r)\nimport bpy, expressive_addon\n"
+                      "expressive_addon.register()\nprint('REGISTERED')\n" % ROOT)
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and "REGISTERED" in res.stdout, res.stderr[-2000:]
