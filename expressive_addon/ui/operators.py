@@ -4,7 +4,7 @@ import bpy
 
 import time
 
-from ..blender import descriptor_frames, export, exr, passes, render_hooks
+from ..blender import descriptor_frames, export, exr, hybrid, passes, render_hooks
 
 
 def _export_args(scene):
@@ -148,11 +148,16 @@ descriptor into float images (Image Editor: "Expressive Curvature", "Expressive 
         wm = context.window_manager
         wm.progress_begin(0, 3)
         t0 = time.perf_counter()
+        st = scene.expressive
+        settings = descriptor_frames.DescriptorSettings.from_scene(scene)
         try:
-            p = passes.render_passes(scene, engine=engine, samples=samples)
-            wm.progress_update(1)
-            settings = descriptor_frames.DescriptorSettings.from_scene(scene)
-            desc, used, backend_msg = descriptor_frames.compute_with_report(p, settings)
+            if st.descriptor_type == 'HYBRID':
+                desc, p = hybrid.hybrid_descriptor(scene, sigma=st.relief_sigma, scale=st.relief_gain)
+                used, backend_msg = settings.backend, "apparent relief, NumPy"
+            else:
+                p = passes.render_passes(scene, engine=engine, samples=samples)
+                wm.progress_update(1)
+                desc, used, backend_msg = descriptor_frames.compute_with_report(p, settings)
             wm.progress_update(2)
             imgs = descriptor_frames.store_images(desc)
         except (ValueError, OSError, RuntimeError) as exc:

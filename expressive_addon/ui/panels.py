@@ -49,6 +49,12 @@ class EXPRESSIVE_PT_descriptor(bpy.types.Panel):
         layout = self.layout
         layout.use_property_split = True
         st = context.scene.expressive
+        layout.prop(st, "descriptor_type")
+        if st.descriptor_type == 'HYBRID':
+            layout.prop(st, "relief_sigma")
+            layout.prop(st, "relief_gain")
+            layout.operator("expressive.compute_descriptor", icon='SHADING_RENDERED')
+            return
         layout.prop(st, "backend")
         layout.prop(st, "foreshortening")
         layout.prop(st, "iterations")

@@ -52,6 +52,26 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
                     "fewer show fine detail. Detail follows the on-screen size of objects",
         default=10, min=0, soft_max=60,
     )
+    descriptor_type: EnumProperty(
+        name="Descriptor",
+        description="Which curvature descriptor Compute Descriptor makes",
+        items=[('VIEW', "View-Dependent", "Screen-space curvature from the normal and depth of "
+                "the frame, with automatic level of detail (thesis 4.3)"),
+               ('HYBRID', "Apparent Relief", "Object-space principal directions (run Compute "
+                "Object Curvature first) with a view-dependent strength (thesis 4.2)")],
+        default='VIEW',
+    )
+    relief_sigma: FloatProperty(
+        name="Relief Scale",
+        description="Apparent relief: scale in pixels of the Gaussian derivatives of the normals",
+        default=1.0, min=0.1, soft_max=10.0,
+    )
+    relief_gain: FloatProperty(
+        name="Relief Gain",
+        description="Apparent relief: gain before the tanh that maps the normal variation to a "
+                    "strength in [0, 1]",
+        default=10.0, min=0.0, soft_max=100.0,
+    )
     backend: EnumProperty(
         name="Backend",
         description="Where the descriptor is computed",

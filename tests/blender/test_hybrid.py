@@ -67,3 +67,19 @@ def test_hybrid_warns_without_attributes():
     desc, p = hybrid.hybrid_descriptor(scene)
     assert any("Compute Object Curvature" in w for w in p.warnings)
     assert not desc.valid.any()
+
+
+@pytest.mark.render
+def test_compute_descriptor_operator_hybrid_mode():
+    import expressive_addon
+    from expressive_addon.blender import images
+    expressive_addon.register()
+    try:
+        scene = _cylinder_scene()
+        scene.expressive.descriptor_type = 'HYBRID'
+        assert bpy.ops.expressive.compute_descriptor() == {'FINISHED'}
+        curv = next(i for i in bpy.data.images if i.get(images.OWNER_KEY) == "Expressive Curvature")
+        a = images.image_to_array(curv)
+        assert a[24, 32, 0] > 0 and abs(a[24, 32, 1]) < 1e-3 * a[24, 32, 0]  # k1 > 0, k2 ~ 0
+    finally:
+        expressive_addon.unregister()
