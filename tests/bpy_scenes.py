@@ -76,3 +76,39 @@ def analytic_sphere(passes, cam_distance=5.0, radius=1.0):
         P = d * t[..., None]
     n = (P - c) / radius
     return t, n, hit
+
+
+def emission_probe(obj, group, output, inputs=None, name="Probe"):
+    """Give ``obj`` a material that emits the group's ``output`` (scalar or colour) unchanged.
+
+    With :func:`raw_output` on the scene, the rendered beauty equals that
+    value: a way to read node-group results per pixel.
+    """
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nt = mat.node_tree
+    nt.nodes.clear()
+    g = nt.nodes.new('ShaderNodeGroup')
+    g.node_tree = group
+    for key, value in (inputs or {}).items():
+        g.inputs[key].default_value = value
+    em = nt.nodes.new('ShaderNodeEmission')
+    out = nt.nodes.new('ShaderNodeOutputMaterial')
+    nt.links.new(g.outputs[output], em.inputs['Color'])
+    nt.links.new(em.outputs[0], out.inputs['Surface'])
+    obj.data.materials.clear()
+    obj.data.materials.append(mat)
+    return mat
+
+
+def raw_output(scene):
+    """Render settings under which a pixel's value is exactly the emitted value."""
+    scene.view_settings.view_transform = 'Standard'
+    scene.view_settings.look = 'None'
+    scene.view_settings.exposure = 0.0
+    scene.view_settings.gamma = 1.0
+    scene.render.film_transparent = True
+    scene.cycles.filter_width = 0.01
+    scene.cycles.use_denoising = False
+    if scene.world is not None:
+        scene.world = None

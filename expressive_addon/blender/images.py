@@ -81,6 +81,8 @@ def set_image(name, array, *, float_buffer=True, non_color=True):
         img = bpy.data.images.new(name, w, h, alpha=True, float_buffer=float_buffer)
         img[OWNER_KEY] = name
     img.colorspace_settings.name = 'Non-Color' if non_color else 'sRGB'
+    if non_color:
+        img.alpha_mode = 'CHANNEL_PACKED'  # alpha is data too: never premultiply RGB by it
     # Blender stores rows bottom-up.
     img.pixels.foreach_set(np.ascontiguousarray(rgba[::-1]).ravel())
     img.update()

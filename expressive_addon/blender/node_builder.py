@@ -1,0 +1,201 @@
+"""Build node groups from the JSON definitions in ``node_groups/``.
+
+A definition is the source of truth of one group; the builder turns it into a
+``bpy.types.NodeTree``. Format (all keys but ``name`` optional)::
+
+    {
+      "name": "Expressive Mean Curvature Cartoon",
+      "version": 1,                      # stored on the tree; a newer one rebuilds it
+      "type": "ShaderNodeTree",
+      "description": "tooltip of the group",
+      "inputs":  [{"name": "Colour", "type": "NodeSocketColor", "default": [1, 1, 1, 1],
+                   "min": 0, "max": 1, "subtype": "FACTOR", "description": "tooltip"}],
+      "outputs": [{"name": "Shader", "type": "NodeSocketShader"}],
+      "nodes": {
+        "mix": {"type": "ShaderNodeMix", "props": {"data_type": "RGBA"},
+                "inputs": {"Factor": 0.5}, "location": [200, 0]},
+        "cart": {"group": "Expressive Descriptor"},          # a nested group
+        "tex": {"type": "ShaderNodeTexImage", "image": "Expressive Curvature"}
+      },
+      "links": [["input.Colour", "mix.A"], ["mix.Result", "output.Shader"]]
+    }
+
+``input`` and ``output`` name the group's own input and output nodes. A
+socket is named by its name or identifier (``mix.A``), or by position among
+the node's *available* sockets (``mix.#1``). Links go from an output socket to
+an input socket.
+"""
+
+import json
+import os
+
+import bpy
+
+#: Folder of the definitions: ``node_groups/`` beside ``expressive_addon/``, in the
+#: repository and in the installed extension alike.
+DEFINITIONS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
+    os.path.abspath(__file__)))), "node_groups")
+
+VERSION_KEY = "expressive_version"
+NAME_KEY = "expressive_definition"
+
+
+class DefinitionError(ValueError):
+    """A node-group definition that cannot be built; says which group and what is wrong."""
+
+
+def definition_files():
+    return sorted(os.path.join(DEFINITIONS_DIR, f) for f in os.listdir(DEFINITIONS_DIR)
+                  if f.endswith(".json"))
+
+
+def load_definitions():
+    """``{group name: definition dict}`` of every JSON file in ``node_groups/``."""
+    defs = {}
+    for path in definition_files():
+        with open(path, encoding="utf-8") as fh:
+            try:
+                d = json.load(fh)
+            except ValueError as exc:
+                raise DefinitionError("%s is not valid JSON: %s" % (path, exc)) from exc
+        if "name" not in d:
+            raise DefinitionError("%s has no \"name\"" % path)
+        d["_file"] = path
+        defs[d["name"]] = d
+    return defs
+
+
+def _available(sockets):
+    return [s for s in sockets if getattr(s, "enabled", True) and not getattr(s, "is_unavailable", False)]
+
+
+def _socket(node, key, outputs, where):
+    sockets = _available(node.outputs if outputs else node.inputs)
+    if key.startswith("#"):
+        i = int(key[1:])
+        if i >= len(sockets):
+            raise DefinitionError("%s: %s has no %s socket #%d" % (where, node.name,
+                                                                  "output" if outputs else "input", i))
+        return sockets[i]
+    for s in sockets:
+        if s.name == key or s.identifier == key:
+            return s
+    raise DefinitionError("%s: node %s (%s) has no %s socket %r; it has %s" % (
+        where, node.name, node.bl_idname, "output" if outputs else "input", key,
+        ", ".join(repr(s.name) for s in sockets)))
+
+
+def _set_value(sock, value, where):
+    try:
+        if isinstance(value, list):
+            sock.default_value = value[:len(sock.default_value)]
+        else:
+            sock.default_value = value
+    except (TypeError, AttributeError, ValueError) as exc:
+        raise DefinitionError("%s: cannot set %s to %r: %s" % (where, sock.name, value, exc)) from exc
+
+
+def _interface(tree, items, in_out, where):
+    for item in items:
+        sock = tree.interface.new_socket(item["name"], in_out=in_out,
+                                         socket_type=item.get("type", "NodeSocketFloat"))
+        if "description" in item:
+            sock.description = item["description"]
+        if "subtype" in item and hasattr(sock, "subtype"):
+            sock.subtype = item["subtype"]
+        for key, attr in (("min", "min_value"), ("max", "max_value")):
+            if key in item and hasattr(sock, attr):
+                setattr(sock, attr, item[key])
+        if "default" in item and hasattr(sock, "default_value"):
+            _set_value(sock, item["default"], where)
+        if item.get("hide_value") and hasattr(sock, "hide_value"):
+            sock.hide_value = True
+
+
+def build(defn, defs=None, tree=None):
+    """Build (or rebuild in place) the group of ``defn``. Nested groups are ensured first."""
+    where = "node group %r" % defn["name"]
+    if tree is None:
+        tree = bpy.data.node_groups.new(defn["name"], defn.get("type", "ShaderNodeTree"))
+    else:
+        tree.nodes.clear()
+        tree.interface.clear()
+    tree[NAME_KEY] = defn["name"]
+    tree[VERSION_KEY] = int(defn.get("version", 1))
+    if "description" in defn and hasattr(tree, "description"):
+        tree.description = defn["description"]
+    _interface(tree, defn.get("inputs", []), 'INPUT', where)
+    _interface(tree, defn.get("outputs", []), 'OUTPUT', where)
+
+    nodes = {"input": tree.nodes.new('NodeGroupInput'), "output": tree.nodes.new('NodeGroupOutput')}
+    nodes["input"].location = (-600, 0)
+    nodes["output"].location = (800, 0)
+    for key, spec in defn.get("nodes", {}).items():
+        here = "%s, node %r" % (where, key)
+        if "group" in spec:
+            node = tree.nodes.new(spec.get("type", _group_node_type(tree)))
+            node.node_tree = ensure_group(spec["group"], defs)
+        else:
+            try:
+                node = tree.nodes.new(spec["type"])
+            except (KeyError, RuntimeError) as exc:
+                raise DefinitionError("%s: cannot create node type %r" % (here, spec.get("type"))) from exc
+        node.name = node.label = key
+        if "label" in spec:
+            node.label = spec["label"]
+        for prop, value in spec.get("props", {}).items():
+            try:
+                setattr(node, prop, value)
+            except (AttributeError, TypeError) as exc:
+                raise DefinitionError("%s: cannot set %s = %r: %s" % (here, prop, value, exc)) from exc
+        if "image" in spec:
+            node.image = bpy.data.images.get(spec["image"])
+        for sock_key, value in spec.get("inputs", {}).items():
+            _set_value(_socket(node, sock_key, False, here), value, here)
+        if "location" in spec:
+            node.location = spec["location"]
+        nodes[key] = node
+    for a, b in defn.get("links", []):
+        here = "%s, link %s -> %s" % (where, a, b)
+        (na, _, sa), (nb, _, sb) = a.partition("."), b.partition(".")
+        if na not in nodes or nb not in nodes:
+            raise DefinitionError("%s: unknown node %r" % (here, na if na not in nodes else nb))
+        tree.links.new(_socket(nodes[na], sa, True, here), _socket(nodes[nb], sb, False, here))
+    return tree
+
+
+def _group_node_type(tree):
+    return {"ShaderNodeTree": "ShaderNodeGroup", "CompositorNodeTree": "CompositorNodeGroup",
+            "GeometryNodeTree": "GeometryNodeGroup"}[tree.bl_idname]
+
+
+def find_group(name):
+    """Our group built from definition ``name`` (by its stored definition name), or None."""
+    for tree in bpy.data.node_groups:
+        if tree.get(NAME_KEY) == name:
+            return tree
+    return None
+
+
+def ensure_group(name, defs=None):
+    """The group ``name``, built if missing, rebuilt in place if its version is older.
+
+    Rebuilding in place keeps every material that uses the group working
+    (old .blend files upgrade). A user's own group of the same name is never
+    touched: ours gets a new name.
+    """
+    defs = defs if defs is not None else load_definitions()
+    if name not in defs:
+        raise DefinitionError("no node-group definition named %r in %s" % (name, DEFINITIONS_DIR))
+    defn = defs[name]
+    tree = find_group(name)
+    if tree is None:
+        return build(defn, defs)
+    if int(tree.get(VERSION_KEY, 0)) < int(defn.get("version", 1)):
+        return build(defn, defs, tree)
+    return tree
+
+
+def ensure_all():
+    defs = load_definitions()
+    return [ensure_group(name, defs) for name in defs]
