@@ -1,0 +1,220 @@
+"""Radiance Scaling (thesis section 5.3; Vergne et al., "Radiance Scaling for
+Versatile Surface Enhancement", I3D 2010).
+
+The reflected radiance of each light is scaled by a function of curvature and
+of the material's reflectance (eq. 5.4)::
+
+    L'(p -> e) = int rho(e, l) (n.l) sigma(kappa(p, l), delta(e, l)) L(p <- l) dl
+
+* ``kappa`` in [-1, 1]: curvature mapping, -1 most concave, 0 flat, +1 most
+  convex (:func:`curvature_mapping`, :func:`curvature_mapping_iso`);
+* ``delta`` in [0, 1]: reflectance mapping, 1 where a light direction
+  contributes most (:func:`reflectance_phong`, :func:`sub_lambertian`);
+* ``sigma``: the scaling function of eq. 5.5 (:func:`sigma`), **with the sign
+  of the exponent fixed** (see there).
+
+Curvatures are convex = positive (project convention, :mod:`expressive_addon.core`).
+Every function broadcasts its array arguments and returns float32; the working
+set is a few float32 temporaries of the broadcast shape (about 4 bytes x 8 per
+pixel for :func:`radiance_scaling_phong`). Pure NumPy, no ``bpy``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._checks import f32, param
+
+__all__ = [
+    "sigma",
+    "curvature_mapping",
+    "curvature_mapping_iso",
+    "reflectance_phong",
+    "sub_lambertian",
+    "radiance_scaling_phong",
+    "prefiltered",
+    "prefiltered_specular",
+]
+
+_F32 = np.float32
+
+
+def sigma(kappa, delta, alpha, gamma):
+    """Scaling function sigma_{alpha,gamma}(kappa, delta) of eq. 5.5, sign fixed.
+
+    As printed, eq. 5.5 reads (E = e^(gamma kappa))::
+
+        sigma = (alpha E + delta (1 - alpha (1 + E))) / (alpha + delta (E - alpha (1 + E)))
+
+    which gives sigma(delta=1) = 1/E and sigma(delta=0) = E: with convex
+    kappa > 0 bright values would be *darkened*, the opposite of the text
+    ("sur les convexites, les intensites au-dessus de alpha sont eclaircies")
+    and of the authors' MeshLab shader ``warp()``. Here E = e^(-gamma kappa),
+    so that for kappa > 0: sigma(delta=1) = e^(gamma kappa) > 1 and
+    sigma(delta=0) = e^(-gamma kappa) < 1; concave kappa < 0 the opposite.
+
+    Properties (tested): sigma = 1 iff kappa = 0 or delta = alpha;
+    sigma(kappa) sigma(-kappa) = 1; sigma_alpha(kappa, 1 - delta) =
+    1/sigma_{1-alpha}(kappa, delta); sigma > 0 and monotone in delta on [0, 1]
+    (a Moebius map whose pole lies outside [0, 1]). The scaled value
+    sigma*delta is monotone in delta for kappa >= 0; for kappa < 0 only while
+    the scaling is mild (for alpha = 1/2, while e^(gamma |kappa|) <= golden
+    ratio, i.e. gamma |kappa| <= 0.481): stronger concave scaling darkens the
+    brightest values below the middle ones.
+
+    Parameters
+    ----------
+    kappa : array_like
+        Mapped curvature, normally in [-1, 1], convex positive.
+    delta : array_like
+        Reflectance mapping; clipped to [0, 1].
+    alpha : float or array_like in (0, 1)
+        Invariance point (MeshLab uses 0.1, its WebGL port 0.5).
+    gamma : float or array_like >= 0
+        Strength (thesis figures: 10, 20).
+
+    Returns float32 of the broadcast shape. Evaluated, with g = e^(-gamma |kappa|),
+    as s = (alpha g (1 - delta) + (1 - alpha) delta) / (alpha (1 - delta) +
+    (1 - alpha) g delta) (eq. 5.5 regrouped into sums of non-negative terms)
+    and sigma = s for kappa >= 0, 1/s for kappa < 0: no cancellation, and
+    large gamma |kappa| underflows instead of overflowing.
+    """
+    alpha = param(alpha, "alpha", 0.0, 1.0, lo_open=True, hi_open=True)
+    gamma = param(gamma, "gamma", 0.0)
+    kappa = f32(kappa)
+    delta = np.clip(f32(delta), 0.0, 1.0)
+    g = np.exp(-gamma * np.abs(kappa))                      # in (0, 1]
+    # eq. 5.5 regrouped as sums of non-negative terms (no cancellation)
+    num = alpha * g * (1 - delta) + (1 - alpha) * delta
+    den = alpha * (1 - delta) + (1 - alpha) * g * delta
+    with np.errstate(divide="ignore", over="ignore"):
+        out = np.where(kappa >= 0, num / den, den / num)
+    return out.astype(_F32, copy=False)
+
+
+def curvature_mapping(H, k1, k2, l_u, l_v, l_z, lam=0.0, scale=1.0):
+    """Anisotropic curvature mapping kappa(p, l) in (-1, 1) (thesis 5.3.1)::
+
+        kappa = tanh(scale ((H + lam dk) l_u^2 + (H - lam dk) l_v^2 + H l_z^2))
+
+    with dk = (k1 - k2)/2. The thesis prints dk = k1 - k2, but then its stated
+    properties (lam = 1: kappa(p, u) = tanh(k1); lam = -1: kappa(p, u) =
+    tanh(k2)) need the half difference, which is used here. l = (l_u, l_v,
+    l_z) is the light direction in the frame {u = t1, v = t2, z = view}
+    (:func:`expressive_addon.core.warping.to_frame`); for a unit l the
+    argument is H + lam dk (l_u^2 - l_v^2). lam = 0 is isotropic, tanh(scale H).
+
+    H, k1, k2: curvatures, convex positive (any units: ``scale`` converts them,
+    e.g. pixels per curvature unit). lam in [-1, 1], scale >= 0.
+    """
+    lam = param(lam, "lam", -1.0, 1.0)
+    scale = param(scale, "scale", 0.0)
+    H, k1, k2 = f32(H), f32(k1), f32(k2)
+    l_u, l_v, l_z = f32(l_u), f32(l_v), f32(l_z)
+    dk = 0.5 * (k1 - k2)
+    arg = (H + lam * dk) * (l_u * l_u) + (H - lam * dk) * (l_v * l_v) + H * (l_z * l_z)
+    return np.tanh(scale * arg).astype(_F32, copy=False)
+
+
+def curvature_mapping_iso(H, scale=1.0):
+    """Isotropic curvature mapping kappa = tanh(scale H) (lam = 0, or a light
+    without direction such as the ambient term)."""
+    scale = param(scale, "scale", 0.0)
+    return np.tanh(scale * f32(H)).astype(_F32, copy=False)
+
+
+def reflectance_phong(n_dot_l, r_dot_e, shininess):
+    """Reflectance mappings of the Phong lobes (thesis 5.3.2, delta_j = rho_j).
+
+    Returns float32 (delta_a, delta_d, delta_s):
+
+    * delta_a = 1: the ambient lobe is the constant function at its maximum;
+    * delta_d = clip(n.l, 0, 1);
+    * delta_s = clip(r.e, 0, 1)^shininess where n.l > 0, else 0 (no highlight
+      from a light behind the surface).
+
+    ``r`` is the light direction mirrored about n, ``e`` the view direction.
+    shininess (eta) >= 0.
+    """
+    eta = param(shininess, "shininess", 0.0)
+    nl, re = f32(n_dot_l), f32(r_dot_e)
+    shape = np.broadcast_shapes(nl.shape, re.shape, eta.shape)
+    d_a = np.ones(shape, _F32)
+    d_d = np.broadcast_to(np.clip(nl, 0.0, 1.0), shape).astype(_F32)
+    d_s = np.where(nl > 0, np.clip(re, 0.0, 1.0) ** eta, 0.0)
+    return d_a, d_d, np.broadcast_to(d_s, shape).astype(_F32)
+
+
+def sub_lambertian(n_dot_l, zeta):
+    """Sub-Lambertian lobe rho_sl = (n.l)^zeta, zeta in [0, 1] (thesis: [0, 1),
+    zeta = 1 is Lambert; the Moon of fig 5.18d uses 0.5). Zero where n.l <= 0.
+    Used as its own reflectance mapping, delta_sl = rho_sl."""
+    zeta = param(zeta, "zeta", 0.0, 1.0)
+    nl = f32(n_dot_l)
+    out = np.where(nl > 0, np.clip(nl, 0.0, 1.0) ** zeta, 0.0)
+    return out.astype(_F32, copy=False)
+
+
+def radiance_scaling_phong(n_dot_l, r_dot_e, H, k1, k2, l_u, l_v, l_z, *,
+                           ka=0.1, kd=0.7, ks=0.2, shininess=32.0,
+                           alpha=0.5, gamma_a=0.0, gamma_d=0.0, gamma_s=0.0,
+                           lam=0.0, scale=1.0, light=1.0, ambient_light=1.0):
+    """Phong shading with Radiance Scaling, one light (thesis 5.3.2)::
+
+        L' = ka sigma_a La + kd sigma_d delta_d L + ks sigma_s delta_s L
+        sigma_a = sigma(tanh(scale H), 1, alpha, gamma_a)
+        sigma_j = sigma(kappa(p, l), delta_j, alpha, gamma_j),  j = d, s
+
+    with the lobes delta_j of :func:`reflectance_phong` and kappa(p, l) of
+    :func:`curvature_mapping` (l = (l_u, l_v, l_z) the light direction in the
+    {t1, t2, view} frame). The ambient light has no direction, so its
+    curvature mapping is the isotropic one; with delta_a = 1,
+    sigma_a = e^(gamma_a tanh(scale H)), independent of alpha: on ambient
+    only, Radiance Scaling is mean-curvature shading (fig 5.18b).
+
+    Coefficients and lights broadcast (give them a trailing axis of 3 and
+    the per-pixel inputs a trailing axis of 1 for colour). gamma_* = 0 gives
+    plain Phong. Returns float32.
+    """
+    g_a = param(gamma_a, "gamma_a", 0.0)
+    g_d = param(gamma_d, "gamma_d", 0.0)
+    g_s = param(gamma_s, "gamma_s", 0.0)
+    d_a, d_d, d_s = reflectance_phong(n_dot_l, r_dot_e, shininess)
+    kap_a = curvature_mapping_iso(H, scale)
+    kap = curvature_mapping(H, k1, k2, l_u, l_v, l_z, lam, scale)
+    out = (f32(ka) * sigma(kap_a, d_a, alpha, g_a) * d_a * f32(ambient_light)
+           + (f32(kd) * sigma(kap, d_d, alpha, g_d) * d_d
+              + f32(ks) * sigma(kap, d_s, alpha, g_s) * d_s) * f32(light))
+    return out.astype(_F32, copy=False)
+
+
+def prefiltered(kappa, irradiance, irradiance_max, alpha, gamma):
+    """Pre-filtered (production) form, eq. 5.6, diffuse term::
+
+        L' = sigma(kappa, delta_bar) * irradiance,   delta_bar = irradiance / irradiance_max
+
+    sigma is taken out of the integral and driven by the irradiance Lbar(n)
+    read from a pre-filtered environment (or a MatCap / lit sphere), over its
+    maximum Lbar* = max_n Lbar(n) (delta_bar clipped to [0, 1]; 0 where
+    irradiance_max <= 0). Multiply by the albedo rho_d and the ambient
+    occlusion A(p) as in the thesis (L' ~ sigma_bar rho_d A Lbar(n)); they
+    commute with sigma. kappa: an isotropic mapping, e.g.
+    :func:`curvature_mapping_iso`. For colour, pass a luminance as
+    ``irradiance`` to get one sigma per pixel, or colours to scale each
+    channel by its own delta_bar.
+    """
+    irr = f32(irradiance)
+    imax = f32(irradiance_max)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.where(imax > 0, irr / imax, 0.0)
+    return (sigma(kappa, d, alpha, gamma) * irr).astype(_F32, copy=False)
+
+
+def prefiltered_specular(kappa, env_radiance_r, env_radiance_max, alpha, gamma):
+    """Pre-filtered form for mirror / refractive materials (thesis 5.3.2)::
+
+        L' = sigma(kappa, Lenv(r) / Lenv*) * Lenv(r)
+
+    with r the reflected (or refracted) view direction and Lenv* = max Lenv.
+    Same arithmetic as :func:`prefiltered`; named for what is passed in."""
+    return prefiltered(kappa, env_radiance_r, env_radiance_max, alpha, gamma)
