@@ -43,7 +43,7 @@ def write_png(path, image):
 OWNER_KEY = "expressive_generated"
 
 
-def _find_own_image(name):
+def find_own_image(name):
     import bpy
     img = bpy.data.images.get(name)
     if img is not None and img.get(OWNER_KEY):
@@ -73,7 +73,7 @@ def set_image(name, array, *, float_buffer=True, non_color=True):
     rgba[:, :, :c] = a
     if c == 1:
         rgba[:, :, 1] = rgba[:, :, 2] = a[:, :, 0]
-    img = _find_own_image(name)
+    img = find_own_image(name)
     if img is not None and (tuple(img.size) != (w, h) or img.is_float != float_buffer):
         bpy.data.images.remove(img)
         img = None

@@ -37,6 +37,7 @@ DEFINITIONS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
     os.path.abspath(__file__)))), "node_groups")
 
 VERSION_KEY = "expressive_version"
+IMAGE_KEY = "expressive_image"
 NAME_KEY = "expressive_definition"
 
 
@@ -149,7 +150,8 @@ def build(defn, defs=None, tree=None):
             except (AttributeError, TypeError) as exc:
                 raise DefinitionError("%s: cannot set %s = %r: %s" % (here, prop, value, exc)) from exc
         if "image" in spec:
-            node.image = bpy.data.images.get(spec["image"])
+            node[IMAGE_KEY] = spec["image"]
+            node.image = _image(spec["image"])
         for sock_key, value in spec.get("inputs", {}).items():
             _set_value(_socket(node, sock_key, False, here), value, here)
         if "location" in spec:
@@ -162,6 +164,34 @@ def build(defn, defs=None, tree=None):
             raise DefinitionError("%s: unknown node %r" % (here, na if na not in nodes else nb))
         tree.links.new(_socket(nodes[na], sa, True, here), _socket(nodes[nb], sb, False, here))
     return tree
+
+
+def _image(name):
+    """The add-on's own image ``name`` (see ``images.set_image``), else any image of that name."""
+    from . import images
+    return images.find_own_image(name) or bpy.data.images.get(name)
+
+
+def bind_images():
+    """Point every image node of our groups at its image, by the name its definition gives.
+
+    Images are made later than groups (Compute Descriptor, presets), and are
+    remade when the frame size changes; this keeps the groups reading them.
+    Returns the names still missing.
+    """
+    missing = set()
+    for tree in bpy.data.node_groups:
+        if tree.get(NAME_KEY) is None:
+            continue
+        for node in tree.nodes:
+            name = node.get(IMAGE_KEY)
+            if name:
+                img = _image(name)
+                if node.image != img:
+                    node.image = img
+                if img is None:
+                    missing.add(name)
+    return sorted(missing)
 
 
 def _group_node_type(tree):

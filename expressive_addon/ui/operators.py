@@ -4,7 +4,8 @@ import bpy
 
 import time
 
-from ..blender import descriptor_frames, export, exr, hybrid, passes, render_hooks
+from ..blender import (compat, descriptor_frames, export, exr, hybrid, materials, node_builder,
+                       passes, render_hooks)
 
 
 def _export_args(scene):
@@ -175,6 +176,81 @@ descriptor into float images (Image Editor: "Expressive Curvature", "Expressive 
         return {'FINISHED'}
 
 
+_STYLE_ITEMS = []
+
+
+def _style_items(self, context):
+    # Blender needs the item strings kept alive while the enum is shown.
+    _STYLE_ITEMS[:] = [(sid, st["label"], st.get("description", ""))
+                       for sid, _name, st in materials.styles()] or [("NONE", "No styles", "")]
+    return _STYLE_ITEMS
+
+
+def _selected_meshes(context):
+    return [o for o in context.selected_objects if o.type == 'MESH']
+
+
+class EXPRESSIVE_OT_add_material(bpy.types.Operator):
+    """Give the selected meshes a shape-enhancing style. Their materials are copied, never
+changed: Restore Original Materials puts them back"""
+    bl_idname = "expressive.add_material"
+    bl_label = "Add Expressive Material"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    style: bpy.props.EnumProperty(name="Style", description="Shading style to apply",
+                                  items=_style_items)
+    object_space: bpy.props.BoolProperty(
+        name="Object Space", default=False,
+        description="Read curvature from the mesh attributes (Compute Object Curvature) instead of "
+                    "the frame's descriptor images: right in reflections, refractions and later "
+                    "bounces, and on GPU Cycles without OSL")
+
+    @classmethod
+    def poll(cls, context):
+        if not _selected_meshes(context):
+            cls.poll_message_set("Select one or more mesh objects")
+            return False
+        return True
+
+    def execute(self, context):
+        scene = context.scene
+        try:
+            _group, st = materials.style_by_id(self.style)
+        except ValueError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        engine = scene.render.engine
+        if engine not in [compat.normalise_engine(e) for e in st.get("engines", [])]:
+            self.report({'WARNING'}, "%s does not run in %s (it needs %s): the material shows a "
+                        "warning colour there" % (st["label"], compat.engine_label(engine),
+                                                  " or ".join(st.get("engines", []))))
+        made = []
+        for obj in _selected_meshes(context):
+            made += materials.apply_style(obj, self.style, self.object_space)
+        missing = node_builder.bind_images()
+        if missing and not self.object_space:
+            self.report({'WARNING'}, "No descriptor images yet (%s): run Compute Descriptor, or "
+                        "use Object Space" % ", ".join(missing))
+        self.report({'INFO'}, "%s on %d material slot(s); originals kept" % (st["label"], len(made)))
+        return {'FINISHED'}
+
+
+class EXPRESSIVE_OT_restore_materials(bpy.types.Operator):
+    """Put back the original materials of the selected meshes"""
+    bl_idname = "expressive.restore_materials"
+    bl_label = "Restore Original Materials"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return EXPRESSIVE_OT_add_material.poll(context)
+
+    def execute(self, context):
+        n = sum(materials.restore(o) for o in _selected_meshes(context))
+        self.report({'INFO'}, "Restored %d material slot(s)" % n)
+        return {'FINISHED'}
+
+
 class EXPRESSIVE_OT_setup_render_output(bpy.types.Operator):
     """Enable the Normal and Z passes and OpenEXR MultiLayer output, which the per-frame
 descriptor on render needs"""
@@ -247,6 +323,7 @@ expressive_dir2, for Attribute nodes in materials"""
 
 
 CLASSES = (EXPRESSIVE_OT_export_passes, EXPRESSIVE_OT_compute_descriptor,
+           EXPRESSIVE_OT_add_material, EXPRESSIVE_OT_restore_materials,
            EXPRESSIVE_OT_setup_render_output,
            EXPRESSIVE_OT_object_curvature)
 

@@ -99,7 +99,21 @@ class EXPRESSIVE_PT_object_curvature(bpy.types.Panel):
         col.label(text="_dir1, _dir2 (object space, 1/unit, convex > 0)")
 
 
-CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_descriptor, EXPRESSIVE_PT_output,
+class EXPRESSIVE_PT_shading(bpy.types.Panel):
+    bl_label = "Shading"
+    bl_idname = "EXPRESSIVE_PT_shading"
+    bl_parent_id = "EXPRESSIVE_PT_main"
+    bl_space_type = 'PROPERTIES'
+    bl_region_type = 'WINDOW'
+    bl_context = "render"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.operator_menu_enum("expressive.add_material", "style", icon='MATERIAL')
+        layout.operator("expressive.restore_materials", icon='LOOP_BACK')
+
+
+CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_descriptor, EXPRESSIVE_PT_shading, EXPRESSIVE_PT_output,
            EXPRESSIVE_PT_object_curvature)
 
 

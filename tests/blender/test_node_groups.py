@@ -54,10 +54,13 @@ def test_descriptor_group_reads_screen_and_object_space(sphere_scene, engine):
     raw_output(scene)
     sphere = scene.objects["Sphere"]
     settings = descriptor_frames.DescriptorSettings(foreshortening=1.0, iterations=0, units='WORLD')
+    # The group exists before the images: storing them binds the group to them.
+    group = node_builder.ensure_group("Expressive Descriptor")
+    assert "Expressive Curvature" in node_builder.bind_images()
     p = passes.render_passes(scene, samples=1)
     desc = descriptor_frames.compute(p, settings)
     descriptor_frames.store_images(desc)
-    group = node_builder.ensure_group("Expressive Descriptor")
+    assert node_builder.bind_images() == []
     emission_probe(sphere, group, "Mean", {"Object Space": 0.0})
     shot = passes.render_passes(scene, samples=1)
     inner = desc.valid & (desc.conductance == 1)

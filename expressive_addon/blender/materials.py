@@ -1,0 +1,128 @@
+"""Put an expressive style on objects without destroying their materials.
+
+A styled material is a *copy* of the object's material (or a new one for an
+empty slot) with the style's node group wired to the Material Output; the
+original stays in the file, protected by a fake user while it has no other
+user, and :func:`restore` puts it back. The copy records its original and its
+style in custom properties.
+"""
+
+import bpy
+
+from . import compat, node_builder
+
+ORIGINAL_KEY = "expressive_original"
+STYLE_KEY = "expressive_style"
+FAKE_KEY = "expressive_set_fake_user"
+
+
+def styles():
+    """``[(id, group name, style dict)]`` of every definition that declares a ``style``."""
+    out = []
+    for name, d in sorted(node_builder.load_definitions().items()):
+        st = d.get("style")
+        if st:
+            out.append((st["id"], name, st))
+    return out
+
+
+def style_by_id(style_id):
+    for sid, name, st in styles():
+        if sid == style_id:
+            return name, st
+    raise ValueError("unknown style %r; known: %s" % (style_id, ", ".join(s[0] for s in styles())))
+
+
+def _base_colour_source(mat):
+    """(linked output socket or None, default RGBA) of the material's Principled base colour."""
+    if not mat or not mat.node_tree:
+        return None, (0.8, 0.8, 0.8, 1.0)
+    for node in mat.node_tree.nodes:
+        if node.bl_idname == 'ShaderNodeBsdfPrincipled':
+            sock = node.inputs.get("Base Color")
+            if sock.is_linked:
+                return sock.links[0].from_socket, tuple(sock.default_value)
+            return None, tuple(sock.default_value)
+    return None, tuple(getattr(mat, "diffuse_color", (0.8, 0.8, 0.8, 1.0)))
+
+
+def _output_node(nt):
+    outs = [n for n in nt.nodes if n.bl_idname == 'ShaderNodeOutputMaterial']
+    active = [n for n in outs if n.is_active_output]
+    if active:
+        return active[0]
+    return outs[0] if outs else nt.nodes.new('ShaderNodeOutputMaterial')
+
+
+def styled_copy(mat, style_id, object_space=False):
+    """A new material: ``mat`` (or a fresh one) with the style wired to its output."""
+    group_name, st = style_by_id(style_id)
+    group = node_builder.ensure_group(group_name)
+    if mat is None:
+        new = bpy.data.materials.new("Expressive %s" % st["label"])
+        compat.ensure_node_tree(new)
+    else:
+        new = mat.copy()
+        new.name = "%s (Expressive %s)" % (mat.name, st["label"])
+        new[ORIGINAL_KEY] = mat.name
+        compat.ensure_node_tree(new)
+    new[STYLE_KEY] = style_id
+    nt = new.node_tree
+    out = _output_node(nt)
+    node = nt.nodes.new('ShaderNodeGroup')
+    node.node_tree = group
+    node.name = node.label = "Expressive %s" % st["label"]
+    node.location = (out.location.x - 250, out.location.y + 200)
+    src, colour = _base_colour_source(new)
+    base = node.inputs.get("Base Colour")
+    if base is not None:
+        if src is not None:
+            nt.links.new(src, base)
+        else:
+            base.default_value = colour
+    if node.inputs.get("Object Space") is not None:
+        node.inputs["Object Space"].default_value = 1.0 if object_space else 0.0
+    shader = node.outputs.get("Shader") or node.outputs.get("BSDF")
+    if shader is None:
+        raise ValueError("style group %r has no Shader output" % group_name)
+    nt.links.new(shader, out.inputs["Surface"])
+    return new
+
+
+def apply_style(obj, style_id, object_space=False):
+    """Give every material slot of ``obj`` a styled copy. Returns the new materials."""
+    if obj.type != 'MESH':
+        raise ValueError("object %r is a %s: styles go on meshes" % (obj.name, obj.type))
+    if not obj.material_slots:
+        obj.data.materials.append(None)
+    made = []
+    for slot in obj.material_slots:
+        old = slot.material
+        protected = False
+        if old is not None and old.get(STYLE_KEY):  # restyle: start from the original
+            protected = bool(old.get(FAKE_KEY))
+            old = bpy.data.materials.get(old.get(ORIGINAL_KEY, "")) or old
+        new = styled_copy(old, style_id, object_space)
+        slot.material = new
+        if old is not None and old.users == 0:
+            old.use_fake_user = True
+            protected = True
+        if protected:
+            new[FAKE_KEY] = True
+        made.append(new)
+    return made
+
+
+def restore(obj):
+    """Put back the originals of styled materials on ``obj``. Returns how many slots changed."""
+    n = 0
+    for slot in obj.material_slots:
+        mat = slot.material
+        if mat is None or not mat.get(STYLE_KEY):
+            continue
+        orig = bpy.data.materials.get(mat.get(ORIGINAL_KEY, ""))
+        slot.material = orig
+        if orig is not None and mat.get(FAKE_KEY):
+            orig.use_fake_user = False
+        n += 1
+    return n
