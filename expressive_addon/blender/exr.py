@@ -75,8 +75,20 @@ def write_layers(path, layers, metadata=None):
     for key, value in (metadata or {}).items():
         spec.attribute(_META_PREFIX + key, json.dumps(value))
 
+    return write_atomic(path, spec, data)
+
+
+def write_atomic(path, spec, data):
+    """Write ``data`` with OpenImageIO ``spec`` to ``path`` through a temporary file.
+
+    The file appears under its name only once complete, so a cancelled or
+    failed write never leaves a truncated image; the format follows the
+    extension of ``path``.
+    """
+    oiio = compat.import_oiio()
     folder = os.path.dirname(os.path.abspath(path))
-    tmp = os.path.join(folder, ".%s.%d.tmp.exr" % (os.path.basename(path), os.getpid()))
+    stem, ext = os.path.splitext(os.path.basename(path))
+    tmp = os.path.join(folder, ".%s.%d.tmp%s" % (stem, os.getpid(), ext))
     out = oiio.ImageOutput.create(tmp)
     if out is None:
         raise OSError("OpenImageIO cannot create %r: %s" % (tmp, oiio.geterror()))
