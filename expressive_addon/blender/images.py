@@ -68,6 +68,8 @@ def set_image(name, array, *, float_buffer=True, non_color=True):
     img.colorspace_settings.name = 'Non-Color' if non_color else 'sRGB'
     if non_color:
         img.alpha_mode = 'CHANNEL_PACKED'  # alpha is data too: never premultiply RGB by it
+    if float_buffer and hasattr(img, "use_half_precision"):
+        img.use_half_precision = False  # EEVEE would otherwise sample data as half floats
     # Blender stores rows bottom-up.
     img.pixels.foreach_set(np.ascontiguousarray(rgba[::-1]).ravel())
     img.update()

@@ -173,10 +173,11 @@ def _image(name):
 
 
 def bind_images():
-    """Point every image node of our groups at its image, by the name its definition gives.
+    """Point every empty image node of our groups at the image its definition names.
 
     Images are made later than groups (Compute Descriptor, presets), and are
-    remade when the frame size changes; this keeps the groups reading them.
+    remade (so the node empties) when the frame size changes; this keeps the
+    groups reading them. A node whose image the user changed is not touched.
     Returns the names still missing.
     """
     missing = set()
@@ -185,11 +186,9 @@ def bind_images():
             continue
         for node in tree.nodes:
             name = node.get(IMAGE_KEY)
-            if name:
-                img = _image(name)
-                if node.image != img:
-                    node.image = img
-                if img is None:
+            if name and node.image is None:  # an image the user chose is left alone
+                node.image = _image(name)
+                if node.image is None:
                     missing.add(name)
     return sorted(missing)
 
