@@ -9,7 +9,7 @@ style in custom properties.
 
 import bpy
 
-from . import compat, node_builder, relief_maps
+from . import compat, lit_spheres, node_builder, relief_maps
 
 ORIGINAL_KEY = "expressive_original"
 STYLE_KEY = "expressive_style"
@@ -58,6 +58,7 @@ def styled_copy(mat, style_id, object_space=False):
     """A new material: ``mat`` (or a fresh one) with the style wired to its output."""
     group_name, st = style_by_id(style_id)
     relief_maps.ensure_presets()  # the preset images the toon groups read
+    lit_spheres.ensure_images()    # and those of the lit-sphere style
     group = node_builder.ensure_group(group_name)
     if mat is None:
         new = bpy.data.materials.new("Expressive %s" % st["label"])
