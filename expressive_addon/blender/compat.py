@@ -100,6 +100,30 @@ def import_oiio():
 
 
 # --------------------------------------------------------------------------
+# Open Shading Language
+
+#: How Cycles' OSL ``texture(file, s, t, ...)`` reads an image file, per line.
+#: 4.5 goes through OpenImageIO's texture system: t = 0 is the image's top row
+#: (its own node_environment_texture.osl samples ``1 - v``), the "wrap" options
+#: and the derivatives (mip-map filtering) are honoured. 5.x goes through
+#: Cycles' image manager: t = 0 is the bottom row (the 5.2 shader samples
+#: ``v``), wrap options and derivatives are ignored, and bilinear lookups fade
+#: to black over the outer half texel (alpha fades with them). Measured on
+#: 4.5.15 and 5.2.3; 5.0 and 5.1 are assumed to be like 5.2.
+OSL_TEXTURE_T_UP = IS_5
+OSL_TEXTURE_BLACK_BORDER = IS_5
+OSL_TEXTURE_FILTERS = not IS_5
+
+
+def osl_prelude():
+    """Lines put before the add-on's OSL sources when they are compiled in this Blender line."""
+    return ("// Added by the Expressive add-on for Blender %d.x (compat.osl_prelude)\n"
+            "#define EXPRESSIVE_TEXTURE_T_UP %d\n"
+            "#define EXPRESSIVE_TEXTURE_BLACK_BORDER %d\n"
+            % (VERSION[0], int(OSL_TEXTURE_T_UP), int(OSL_TEXTURE_BLACK_BORDER)))
+
+
+# --------------------------------------------------------------------------
 # Compositor
 
 def compositor_tree(scene):

@@ -15,10 +15,15 @@ A definition is the source of truth of one group; the builder turns it into a
         "mix": {"type": "ShaderNodeMix", "props": {"data_type": "RGBA"},
                 "inputs": {"Factor": 0.5}, "location": [200, 0]},
         "cart": {"group": "Expressive Descriptor"},          # a nested group
-        "tex": {"type": "ShaderNodeTexImage", "image": "Expressive Curvature"}
+        "tex": {"type": "ShaderNodeTexImage", "image": "Expressive Curvature"},
+        "osl": {"type": "ShaderNodeScript", "script": "expressive_light_warping.osl"}
       },
       "links": [["input.Colour", "mix.A"], ["mix.Result", "output.Shader"]]
     }
+
+A ``script`` key names an OSL source in ``node_groups/osl/``: the script node
+gets it as an INTERNAL text datablock, compiled at build time (its sockets
+come from the shader's parameters; see ``osl_support``).
 
 ``input`` and ``output`` name the group's own input and output nodes. A
 socket is named by its name or identifier (``mix.A``), or by position among
@@ -152,6 +157,8 @@ def build(defn, defs=None, tree=None):
         if "image" in spec:
             node[IMAGE_KEY] = spec["image"]
             node.image = _image(spec["image"])
+        if "script" in spec:
+            _script(node, spec["script"], here)
         for sock_key, value in spec.get("inputs", {}).items():
             _set_value(_socket(node, sock_key, False, here), value, here)
         if "location" in spec:
@@ -164,6 +171,19 @@ def build(defn, defs=None, tree=None):
             raise DefinitionError("%s: unknown node %r" % (here, na if na not in nodes else nb))
         tree.links.new(_socket(nodes[na], sa, True, here), _socket(nodes[nb], sb, False, here))
     return tree
+
+
+def _script(node, filename, where):
+    """Fill a ShaderNodeScript from ``node_groups/osl/<filename>``: INTERNAL mode, a text
+    datablock holding the source, compiled now so its sockets exist for the links. Values
+    set with ``osl_support.set_script_input`` (file names) survive the rebuild."""
+    from . import osl_support
+    try:
+        text = osl_support.source_text(os.path.join(DEFINITIONS_DIR, "osl", filename))
+        osl_support.compile_script_node(node, text)
+        osl_support.restore_script_inputs(node)
+    except (OSError, osl_support.OSLCompileError) as exc:
+        raise DefinitionError("%s: %s" % (where, exc)) from exc
 
 
 def _image(name):
