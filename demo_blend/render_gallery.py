@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 from mathutils import Vector  # noqa: E402
 
 from demo_blend import build_demos  # noqa: E402
-from expressive_addon.blender import descriptor_frames, exr, images, passes  # noqa: E402
+from expressive_addon.blender import compat, descriptor_frames, exr, images, materials, passes  # noqa: E402
 from expressive_addon.core import aov, descriptor, visualise  # noqa: E402
 
 #: (scene, frames) shown in the gallery.
@@ -93,7 +93,49 @@ def descriptor_views(name, p, scene, frame, out_dir, percentage, samples, engine
     return near, files
 
 
-def render_scene(name, frames, out_dir, blend_dir, percentage, samples, engine, log):
+#: Scenes whose first frame is also shown in every shading style.
+STYLED = ("relief", "turntable")
+
+
+def render_styles(stem, scene, frame, desc, out_dir, percentage, samples, engines, log):
+    """Every shading style on every mesh of ``scene``, per engine, beside the plain render.
+
+    The styles read this frame's descriptor (``desc``) in screen space; their
+    curvature scale is set so that the 90th percentile of |H| maps to tanh(1).
+    The scene's materials are restored after each style.
+    """
+    descriptor_frames.store_images(desc)
+    gain = 1.0 / max(_view_scale(desc), 1e-6)
+    scene.cycles.shading_system = True  # OSL, for Light Warping (Cycles on the CPU)
+    meshes = [o for o in scene.objects if o.type == 'MESH']
+    written = []
+    for style_id, _group, st in materials.styles():
+        for engine in engines:
+            if compat.normalise_engine(engine) not in [compat.normalise_engine(e) for e in st["engines"]]:
+                continue
+            t0 = time.time()
+            made = [m for o in meshes for m in materials.apply_style(o, style_id)]
+            for m in made:
+                for node in m.node_tree.nodes:
+                    sock = node.inputs.get("Curvature Scale") if node.bl_idname == 'ShaderNodeGroup' else None
+                    if sock is not None:
+                        sock.default_value = gain
+            try:
+                p = passes.render_passes(scene, frame, engine=engine, samples=samples,
+                                         resolution_percentage=percentage)
+            finally:
+                for o in meshes:
+                    materials.restore(o)
+                for m in made:
+                    bpy.data.materials.remove(m)
+            path = os.path.join(out_dir, "%s_style_%s_%s.png" % (stem, style_id.lower(), engine.lower()))
+            written.append(images.write_png(path, visualise.linear_to_srgb(p.beauty[..., :3])))
+            log("  %s %s (%s): %.1f s" % (stem, st["label"], engine, time.time() - t0))
+    return written
+
+
+def render_scene(name, frames, out_dir, blend_dir, percentage, samples, engine, log,
+                 style_engines=("CYCLES", "EEVEE")):
     bpy.ops.wm.open_mainfile(filepath=os.path.join(blend_dir, name + ".blend"))
     scene = bpy.context.scene
     written = []
@@ -114,6 +156,9 @@ def render_scene(name, frames, out_dir, blend_dir, percentage, samples, engine, 
             desc, files = descriptor_views(stem, p, scene, frame, out_dir, percentage, samples,
                                            engine)
             written += files
+            if name in STYLED and style_engines:
+                written += render_styles(stem, scene, frame, desc, out_dir, percentage, samples,
+                                         style_engines, log)
         else:
             desc = descriptor_frames.compute(p, descriptor_frames.DescriptorSettings(**DESCRIPTOR))
             written.append(images.write_png(os.path.join(out_dir, stem + "_descriptor.png"),
@@ -158,6 +203,8 @@ def main(argv=None):
     ap.add_argument("--samples", type=int, default=16)
     ap.add_argument("--engine", default="CYCLES", choices=["CYCLES", "EEVEE"])
     ap.add_argument("--only", default="", help="comma-separated scene names")
+    ap.add_argument("--style-engines", default="CYCLES,EEVEE",
+                    help="engines of the shading-style renders (comma-separated; empty: none)")
     args = ap.parse_args(argv)
 
     names = [n for n, _ in GALLERY]
@@ -177,7 +224,8 @@ def main(argv=None):
     for i, (name, frames) in enumerate(todo):
         log("[%d/%d] %s" % (i + 1, len(todo), name))
         written += render_scene(name, frames, args.out, args.blend_dir, args.percentage,
-                                args.samples, args.engine, log)
+                                args.samples, args.engine, log,
+                                tuple(e for e in args.style_engines.split(",") if e))
     written.append(write_index(args.out, written))
     log("wrote %d files into %s" % (len(written), args.out))
     return written
