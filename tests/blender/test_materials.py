@@ -89,3 +89,24 @@ def test_non_mesh_is_refused(styled_env):
         materials.apply_style(empty, "TEST")
     with pytest.raises(ValueError, match="unknown style"):
         materials.style_by_id("NOPE")
+
+
+@pytest.mark.render
+def test_every_shipped_style_applies_and_renders(sphere_scene):
+    from expressive_addon.blender import descriptor_frames, passes
+    import numpy as np
+    scene = sphere_scene('ORTHO', 'CYCLES', size=(32, 24))
+    scene.cycles.shading_system = True
+    sphere = scene.objects["Sphere"]
+    p = passes.render_passes(scene, samples=1)
+    descriptor_frames.store_images(descriptor_frames.compute(
+        p, descriptor_frames.DescriptorSettings()))
+    ids = [sid for sid, _n, _s in materials.styles()]
+    assert {"MINIMAL", "XTOON", "PENCIL", "RELIEF_MAP", "MEAN_CURVATURE_CARTOON",
+            "RADIANCE_SCALING", "LIGHT_WARPING"} <= set(ids)
+    for sid in ids:
+        materials.apply_style(sphere, sid)
+        shot = passes.render_passes(scene, samples=1)
+        lit = shot.beauty[..., :3][shot.coverage]
+        assert np.isfinite(lit).all() and lit.max() > 0.01, sid  # never a silent black frame
+        assert materials.restore(sphere) == 1
