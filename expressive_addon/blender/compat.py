@@ -20,6 +20,12 @@ WORKBENCH = "BLENDER_WORKBENCH"
 #: Engines the pass export can drive.
 SUPPORTED_ENGINES = (EEVEE, CYCLES)
 
+#: Cycles 4.x shades a mesh whose only sharpness is some flat faces (no sharp
+#: edges, no custom normals) with vertex normals on its smooth faces and the
+#: triangle normal on its flat ones; Cycles 5.x uses the corner normals there,
+#: as EEVEE does on both lines (measured on 4.5 and 5.2).
+CYCLES_SHARP_FACES_USE_VERTEX_NORMALS = not IS_5
+
 
 def engine_label(engine_id):
     return {EEVEE: "EEVEE", CYCLES: "Cycles", WORKBENCH: "Workbench"}.get(engine_id, engine_id)
@@ -214,6 +220,17 @@ def ensure_gpu():
     if not gpu_is_initialised():
         raise RuntimeError("the gpu module is still not initialised (background mode, "
                            "Blender %s)" % bpy.app.version_string)
+
+
+def gpu_start_needs_render():
+    """True where :func:`ensure_gpu` starts the ``gpu`` module by rendering (4.5: no ``gpu.init``).
+
+    A render cannot be started from inside a render (a ``frame_change_post``
+    handler during an animation render, say), so callers there must start the
+    GPU beforehand; 5.x can start it anywhere on the main thread.
+    """
+    import gpu
+    return not hasattr(gpu, "init")
 
 
 def _init_gpu_by_workbench_render():

@@ -329,10 +329,10 @@ def _configure(sc, eng, frame, vl_name, samples, resolution, resolution_percenta
             compat.set_eevee_samples(sc, samples)
 
 
-def _camera_info(sc):
+def _camera_info(sc, resolution=None, resolution_percentage=None):
     cam = sc.camera
     r = sc.render
-    w_full, h_full = _output_size(sc)
+    w_full, h_full = _output_size(sc, resolution, resolution_percentage)
     mw = np.array(cam.matrix_world, dtype=np.float64)
     # Strip scale from the camera matrix: only rotation and translation map spaces.
     rot = mw[:3, :3] / np.linalg.norm(mw[:3, :3], axis=0, keepdims=True)

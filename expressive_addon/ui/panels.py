@@ -66,6 +66,7 @@ class EXPRESSIVE_PT_descriptor(bpy.types.Panel):
         elif st.importance_mode == 'IMAGE':
             layout.prop(st, "importance_image")
         layout.operator("expressive.compute_descriptor", icon='SHADING_RENDERED')
+        layout.prop(st, "refresh_descriptor")
         layout.prop(st, "descriptor_on_render")
         if st.descriptor_on_render:
             from ..blender import render_hooks

@@ -4,6 +4,11 @@ import bpy
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 
+def _refresh_descriptor_update(self, context):
+    from ..blender import frame_refresh
+    frame_refresh.on_toggle(self, context)
+
+
 class ExpressiveSettings(bpy.types.PropertyGroup):
     output_dir: StringProperty(
         name="Output Folder",
@@ -117,6 +122,15 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
                     "descriptor as descriptor.<frame>.exr into the output folder. Needs the "
                     "Normal and Z passes and OpenEXR MultiLayer output",
         default=False,
+    )
+    refresh_descriptor: BoolProperty(
+        name="Refresh Descriptor Each Frame",
+        description="Recompute the descriptor images from a fast GPU raster before every frame, "
+                    "for animation renders (blender -b file.blend -a): each frame's shading then "
+                    "reads its own descriptor. Renders started from the interface cannot refresh "
+                    "it (their frames run off the main thread)",
+        default=False,
+        update=_refresh_descriptor_update,
     )
     export_descriptor: BoolProperty(
         name="Descriptor AOVs",
