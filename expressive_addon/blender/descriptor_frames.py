@@ -3,7 +3,7 @@
 import numpy as np
 
 from ..core import aov, descriptor, importance
-from . import descriptor_backend, images, node_builder
+from . import descriptor_backend, images, materials, node_builder
 
 
 class DescriptorSettings:
@@ -98,5 +98,6 @@ def store_images(desc):
            for key, arr in planes.items()}
     view = descriptor.visualise(desc)
     out["view"] = images.set_image(IMAGE_NAMES["view"], view, float_buffer=False, non_color=False)
-    node_builder.bind_images()
+    missing = node_builder.bind_images()
+    materials.refresh_notes(missing)
     return out

@@ -9,7 +9,7 @@ style in custom properties.
 
 import bpy
 
-from . import compat, lit_spheres, node_builder, relief_maps
+from . import compat, lit_spheres, node_builder, osl_support, relief_maps
 
 ORIGINAL_KEY = "expressive_original"
 STYLE_KEY = "expressive_style"
@@ -88,7 +88,74 @@ def styled_copy(mat, style_id, object_space=False):
     if shader is None:
         raise ValueError("style group %r has no Shader output" % group_name)
     nt.links.new(shader, out.inputs["Surface"])
+    if not object_space:
+        annotate_missing(new, node_builder.bind_images())
     return new
+
+
+MISSING_NOTE = "expressive_missing_note"
+
+
+def style_problems(scene, style_id, object_space=False):
+    """Why ``style_id`` would not show as intended in ``scene``, as sentences (empty: fine).
+
+    Covers the engine, OSL (Light Warping: Cycles on the CPU with OSL; on
+    other devices its group shows a magenta checker), the environment file,
+    and missing descriptor images (screen space needs Compute Descriptor).
+    """
+    group_name, st = style_by_id(style_id)
+    problems = []
+    engines = [compat.normalise_engine(e) for e in st.get("engines", [])]
+    engine = compat.normalise_engine(scene.render.engine)
+    if engine not in engines:
+        problems.append("%s does not run in %s (it needs %s): the material shows a warning "
+                        "colour there" % (st["label"], compat.engine_label(engine),
+                                          " or ".join(compat.engine_label(e) for e in engines)))
+    elif _uses_osl(node_builder.ensure_group(group_name)):
+        problems.extend(osl_support.check(scene))
+    missing = node_builder.bind_images()
+    if missing and not object_space:
+        problems.append("no descriptor images yet (%s): run Compute Descriptor (or use Object "
+                        "Space); until then the style sees flat curvature" % ", ".join(missing))
+    return problems
+
+
+def _uses_osl(tree, seen=None):
+    seen = seen or set()
+    if tree is None or tree.name in seen:
+        return False
+    seen.add(tree.name)
+    for node in tree.nodes:
+        if node.bl_idname == 'ShaderNodeScript':
+            return True
+        if node.bl_idname == 'ShaderNodeGroup' and _uses_osl(node.node_tree, seen):
+            return True
+    return False
+
+
+def annotate_missing(mat, missing):
+    """A frame in ``mat``'s node tree saying which descriptor images are missing (or none)."""
+    nt = mat.node_tree
+    note = next((n for n in nt.nodes if n.get(MISSING_NOTE)), None)
+    if not missing:
+        if note is not None:
+            nt.nodes.remove(note)
+        return None
+    if note is None:
+        note = nt.nodes.new('NodeFrame')
+        note[MISSING_NOTE] = True
+        note.use_custom_color = True
+        note.color = (0.8, 0.1, 0.1)
+        note.label_size = 20
+    note.label = "Missing: %s. Run Compute Descriptor (Render > Expressive)" % ", ".join(missing)
+    return note
+
+
+def refresh_notes(missing):
+    """Update (or remove) the missing-image frames of every styled material."""
+    for mat in bpy.data.materials:
+        if mat.get(STYLE_KEY) and mat.node_tree is not None:
+            annotate_missing(mat, missing)
 
 
 def apply_style(obj, style_id, object_space=False):

@@ -219,18 +219,11 @@ changed: Restore Original Materials puts them back"""
         except ValueError as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        engine = scene.render.engine
-        if engine not in [compat.normalise_engine(e) for e in st.get("engines", [])]:
-            self.report({'WARNING'}, "%s does not run in %s (it needs %s): the material shows a "
-                        "warning colour there" % (st["label"], compat.engine_label(engine),
-                                                  " or ".join(st.get("engines", []))))
         made = []
         for obj in _selected_meshes(context):
             made += materials.apply_style(obj, self.style, self.object_space)
-        missing = node_builder.bind_images()
-        if missing and not self.object_space:
-            self.report({'WARNING'}, "No descriptor images yet (%s): run Compute Descriptor, or "
-                        "use Object Space" % ", ".join(missing))
+        for msg in materials.style_problems(scene, self.style, self.object_space):
+            self.report({'WARNING'}, msg)
         self.report({'INFO'}, "%s on %d material slot(s); originals kept" % (st["label"], len(made)))
         return {'FINISHED'}
 

@@ -110,3 +110,28 @@ def test_every_shipped_style_applies_and_renders(sphere_scene):
         lit = shot.beauty[..., :3][shot.coverage]
         assert np.isfinite(lit).all() and lit.max() > 0.01, sid  # never a silent black frame
         assert materials.restore(sphere) == 1
+
+
+def test_missing_descriptor_is_said_in_the_material_and_cleared(sphere_scene):
+    from expressive_addon.blender import descriptor_frames, passes
+    scene = sphere_scene('ORTHO', 'CYCLES', size=(16, 12))
+    sphere = scene.objects["Sphere"]
+    for img in [i for i in bpy.data.images if i.name.startswith("Expressive")]:
+        bpy.data.images.remove(img)
+    [mat] = materials.apply_style(sphere, "MINIMAL")
+    notes = [n for n in mat.node_tree.nodes if n.get(materials.MISSING_NOTE)]
+    assert len(notes) == 1 and "Expressive Curvature" in notes[0].label
+    assert any("Compute Descriptor" in m for m in materials.style_problems(scene, "MINIMAL"))
+    p = passes.render_passes(scene, samples=1)
+    descriptor_frames.store_images(descriptor_frames.compute(p, descriptor_frames.DescriptorSettings()))
+    assert not [n for n in mat.node_tree.nodes if n.get(materials.MISSING_NOTE)]
+    assert materials.style_problems(scene, "MINIMAL") == []
+
+
+def test_light_warping_problems_are_reported(sphere_scene):
+    scene = sphere_scene('ORTHO', 'EEVEE', size=(16, 12))
+    assert any("EEVEE" in m for m in materials.style_problems(scene, "LIGHT_WARPING", True))
+    scene.render.engine = 'CYCLES'
+    scene.cycles.shading_system = False
+    assert any("Open Shading Language is off" in m
+               for m in materials.style_problems(scene, "LIGHT_WARPING", True))
