@@ -12,8 +12,8 @@ _registered = []
 
 def _modules():
     from .ui import properties, operators, panels
-    from .blender import render_hooks, frame_refresh
-    return (properties, operators, panels, render_hooks, frame_refresh)
+    from .blender import render_hooks, frame_refresh, shape_picking
+    return (properties, operators, panels, render_hooks, frame_refresh, shape_picking)
 
 
 def _unregister_at_exit():

@@ -130,6 +130,16 @@ def osl_prelude():
 
 
 # --------------------------------------------------------------------------
+# Asset libraries of the Preferences
+
+#: Import method that makes local, editable copies of a library's assets (our
+#: builder upgrades groups in place, which a linked group forbids). 4.5 offers
+#: "Append (Reuse Data)"; 5.x accepts only LINK, APPEND and PACK for a library
+#: (PACK, its default, is linked data packed into the file; measured on 5.2.3).
+ASSET_LIBRARY_APPEND = 'APPEND' if IS_5 else 'APPEND_REUSE'
+
+
+# --------------------------------------------------------------------------
 # Compositor
 
 def compositor_tree(scene):

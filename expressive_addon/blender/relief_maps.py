@@ -22,6 +22,11 @@ XTOON_PREFIX = "Expressive X-Toon "
 #: Custom property on our images: which preset they were made from.
 PRESET_KEY = "expressive_preset"
 
+#: Custom property on our preset images that the user edited through the add-on
+#: (Pick Shape): ``ensure_presets(reset=True)`` keeps them too. Delete the
+#: property (or the image) to let a reset bring the preset back.
+MODIFIED_KEY = "expressive_user_modified"
+
 #: Groups that read one of these images. Each reads it through four image
 #: nodes (Closest fetches blended bilinearly in nodes: EEVEE's Linear sampling
 #: goes through mipmaps) and needs its size in the node ``SIZE_NODE``.
@@ -52,7 +57,7 @@ def xtoon_image_name(preset):
 
 def _make(name, preset, array, reset):
     img = images.find_own_image(name)
-    if img is not None and not reset:
+    if img is not None and (not reset or img.get(MODIFIED_KEY)):
         return img            # keep it as it is: the user may have painted it
     img = images.set_image(name, array, float_buffer=True, non_color=True)
     img[PRESET_KEY] = preset
@@ -64,7 +69,8 @@ def _make(name, preset, array, reset):
 
 def relief_map_image(preset=DEFAULT_RELIEF, reset=False):
     """Our image of relief-map ``preset``, made if missing (``reset``: remade from
-    :func:`core.toon.relief_map_preset`, discarding paint)."""
+    :func:`core.toon.relief_map_preset`, discarding paint, unless the image is
+    marked :data:`MODIFIED_KEY`)."""
     return _make(relief_image_name(preset), preset, toon.relief_map_preset(preset), reset)
 
 
@@ -75,8 +81,9 @@ def xtoon_image(preset=DEFAULT_XTOON, reset=False):
 
 
 def ensure_presets(reset=False):
-    """Make every preset image that is missing (``reset``: remake all), then point
-    our groups' image nodes at them. Returns ``{image name: image}``."""
+    """Make every preset image that is missing (``reset``: remake all but those
+    marked :data:`MODIFIED_KEY`), then point our groups' image nodes at them.
+    Returns ``{image name: image}``."""
     out = {}
     for p in toon.RELIEF_PRESETS:
         out[relief_image_name(p)] = relief_map_image(p, reset)
@@ -126,3 +133,12 @@ def use_image(group_name, image):
         node[node_builder.IMAGE_KEY] = image.name
     sync_texture_sizes()
     return tree
+
+
+def mark_modified(img):
+    """Record that the user edited our preset image ``img`` (see :data:`MODIFIED_KEY`);
+    images that are not ours are left unmarked. Returns whether it was marked."""
+    if img.get(images.OWNER_KEY) and img.get(PRESET_KEY):
+        img[MODIFIED_KEY] = True
+        return True
+    return False

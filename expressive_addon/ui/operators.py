@@ -315,10 +315,207 @@ expressive_dir2, for Attribute nodes in materials"""
         return {'FINISHED'}
 
 
+class EXPRESSIVE_OT_pick_shape(bpy.types.Operator):
+    """Select the shape under a pixel of the render in the apparent relief map: raise (or lower)
+the map around that pixel's principal curvatures, so every pixel of that shape type changes.
+Click a pixel in an Image Editor showing the render or a descriptor image, or in a 3D viewport
+in camera view"""
+    bl_idname = "expressive.pick_shape"
+    bl_label = "Pick Shape"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    # Pixel of the render in the descriptor images' coordinates: origin at the bottom-left
+    # pixel, as Blender images (pixel_y = 0 is the bottom row).
+    pixel_x: bpy.props.IntProperty(
+        name="Pixel X", min=0, options={'SKIP_SAVE'},
+        description="Column of the render's pixel whose shape is picked (0: left), in the "
+                    "descriptor images (Compute Descriptor)")
+    pixel_y: bpy.props.IntProperty(
+        name="Pixel Y", min=0, options={'SKIP_SAVE'},
+        description="Row of the render's pixel whose shape is picked (0: bottom, as in "
+                    "Blender images)")
+    image: bpy.props.StringProperty(
+        name="Relief Map", options={'SKIP_SAVE'},
+        description="Relief map image to edit. Empty: the one the active material's Expressive "
+                    "Relief Map group reads, else the default preset. Only the add-on's relief "
+                    "map presets and the image the group reads are edited")
+    curvature_scale: bpy.props.FloatProperty(
+        name="Curvature Scale", default=10.0, min=1e-6, soft_max=1000.0, options={'SKIP_SAVE'},
+        description="Thesis alpha of the lookup (x, y) = tanh(alpha k). Unset: the Curvature "
+                    "Scale of the active material's relief-map group node")
+    radius: bpy.props.FloatProperty(
+        name="Radius", default=0.15, min=0.005, max=2.0,
+        description="Radius of the bump in the shape domain (which is 2 wide)")
+    amount: bpy.props.FloatProperty(
+        name="Amount", default=1.0, min=0.0, max=1.0, subtype='FACTOR',
+        description="How far the map moves towards 1 (or 0 with Lower) at the picked shape")
+    lower: bpy.props.BoolProperty(
+        name="Lower", default=False,
+        description="Lower the map at the picked shape (deselect) instead of raising it")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        col = layout.column(align=True)
+        col.prop(self, "pixel_x")
+        col.prop(self, "pixel_y")
+        layout.prop_search(self, "image", bpy.data, "images")
+        for name in ("curvature_scale", "radius", "amount", "lower"):
+            layout.prop(self, name)
+
+    def execute(self, context):
+        from ..blender import shape_picking
+        alpha = (self.curvature_scale if self.properties.is_property_set("curvature_scale")
+                 else None)
+        # Adjust Last Operation runs this instance again after an undo, which leaves the
+        # pixels of an unpacked image as this run left them: take that edit back first.
+        last = getattr(self, "_last_edit", None)
+        if last is not None:
+            shape_picking.restore_if_stale(*last)
+        try:
+            res = shape_picking.pick(self.pixel_x, self.pixel_y, image=self.image,
+                                     obj=context.active_object, alpha=alpha, radius=self.radius,
+                                     amount=self.amount, lower=self.lower)
+        except ValueError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        img = res["image"]
+        self._last_edit = (img.name, res["before"], res["after"])
+        # Redo (Adjust Last Operation) edits the same image with the same alpha.
+        self.image, self.curvature_scale = img.name, res["alpha"]
+        if res["object_space"]:
+            self.report({'WARNING'}, "The material reads object-space curvature; the shape was "
+                        "picked from the frame's descriptor, in other units")
+        if img.packed_file is None:
+            self.report({'WARNING'}, "%r is not packed: it changed in memory only (undo does not "
+                        "revert it); save it from the Image Editor, or pack it" % img.name)
+        self.report({'INFO'}, "%s %r at shape (%.2f, %.2f) (k1 %.3g, k2 %.3g, alpha %g)" % (
+            "Lowered" if self.lower else "Raised", img.name, res["x"], res["y"], res["k1"],
+            res["k2"], res["alpha"]))
+        return {'FINISHED'}
+
+    # -- interactive -----------------------------------------------------
+    def _pixel_at(self, context, mouse_x, mouse_y):
+        """(pixel, message): the render pixel under window point (mouse_x, mouse_y), or
+        (None, why not)."""
+        from ..blender import shape_picking
+        size = shape_picking.descriptor_size()
+        if size is None:
+            return None, "No descriptor image: run Compute Descriptor first"
+        for area in context.window.screen.areas:
+            if not (area.x <= mouse_x < area.x + area.width and
+                    area.y <= mouse_y < area.y + area.height):
+                continue
+            region = next((r for r in area.regions if r.type == 'WINDOW' and
+                           r.x <= mouse_x < r.x + r.width and r.y <= mouse_y < r.y + r.height),
+                          None)
+            if region is None:
+                break
+            mx, my = mouse_x - region.x, mouse_y - region.y
+            if area.type == 'IMAGE_EDITOR':
+                u, v = shape_picking.image_editor_uv(region, mx, my)
+            elif area.type == 'VIEW_3D':
+                uv = shape_picking.camera_view_uv(region, region.data, context.scene, mx, my)
+                if uv is None:
+                    return None, ("The 3D viewport is not in camera view: give Pixel X / Y "
+                                  "instead")
+                u, v = uv
+            else:
+                break
+            px = shape_picking.uv_to_pixel(u, v, *size)
+            return (px, None) if px is not None else (None, "Outside the image")
+        return None, ("Click a pixel in an Image Editor showing the render, or in a 3D viewport "
+                      "in camera view")
+
+    def invoke(self, context, event):
+        from ..blender import shape_picking
+        if context.window is None or context.area is None:
+            return self.execute(context)
+        size = shape_picking.descriptor_size()
+        if size is None:
+            return self.execute(context)        # reports "run Compute Descriptor first"
+        if context.area.type in {'IMAGE_EDITOR', 'VIEW_3D'}:
+            px, why = self._pixel_at(context, event.mouse_x, event.mouse_y)
+            if px is not None:
+                self.pixel_x, self.pixel_y = px
+                return self.execute(context)
+            if context.area.type == 'VIEW_3D':
+                # Not in camera view: ask for the pixel (the frame's centre to start with).
+                node, _tree = shape_picking.active_relief_node(context.active_object)
+                self.pixel_x, self.pixel_y = size[0] // 2, size[1] // 2
+                self.curvature_scale = shape_picking.default_curvature_scale(node)
+                self.report({'INFO'}, why)
+                return context.window_manager.invoke_props_dialog(self)
+        # From a button: wait for a click in an Image Editor or a camera view.
+        context.window.cursor_modal_set('EYEDROPPER')
+        context.workspace.status_text_set("Pick Shape: click a pixel of the render (Image Editor "
+                                          "or camera view); Esc / right click: cancel")
+        context.window_manager.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    def _end_modal(self, context):
+        context.window.cursor_modal_restore()
+        context.workspace.status_text_set(None)
+
+    def modal(self, context, event):
+        if event.type in {'ESC', 'RIGHTMOUSE'} and event.value == 'PRESS':
+            self._end_modal(context)
+            return {'CANCELLED'}
+        if event.type == 'LEFTMOUSE' and event.value == 'PRESS':
+            px, why = self._pixel_at(context, event.mouse_x, event.mouse_y)
+            if px is None:
+                self.report({'WARNING'}, why)
+                return {'RUNNING_MODAL'}
+            self._end_modal(context)
+            self.pixel_x, self.pixel_y = px
+            return self.execute(context)
+        return {'RUNNING_MODAL'} if event.type in {'LEFTMOUSE', 'MOUSEMOVE'} else {'PASS_THROUGH'}
+
+
+class EXPRESSIVE_OT_create_asset_library(bpy.types.Operator):
+    """Write the add-on's node groups, marked as assets, into expressive_node_groups.blend in a
+folder and list that folder as an asset library in the Preferences"""
+    bl_idname = "expressive.create_asset_library"
+    bl_label = "Create Asset Library"
+    bl_options = {'REGISTER'}
+
+    directory: bpy.props.StringProperty(
+        name="Folder", subtype='DIR_PATH',
+        description="Folder of the library: expressive_node_groups.blend is written into it")
+    overwrite: bpy.props.BoolProperty(
+        name="Overwrite", default=False,
+        description="Replace an existing expressive_node_groups.blend in the folder")
+    filter_folder: bpy.props.BoolProperty(default=True, options={'HIDDEN', 'SKIP_SAVE'})
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {'RUNNING_MODAL'}
+
+    def execute(self, context):
+        import os
+        from ..blender import asset_library
+        if not self.directory:
+            self.report({'ERROR'}, "Choose a folder for the asset library")
+            return {'CANCELLED'}
+        folder = bpy.path.abspath(self.directory)
+        path = os.path.join(folder, asset_library.FILE_NAME)
+        try:
+            names = asset_library.write_library(path, overwrite=self.overwrite)
+            lib, added = asset_library.register_library(folder)
+        except (ValueError, OSError, RuntimeError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        self.report({'INFO'}, "Wrote %d node groups as assets to %s; asset library %r %s" % (
+            len(names), path, lib.name,
+            "added to the Preferences" if added else "was already listed"))
+        return {'FINISHED'}
+
+
 CLASSES = (EXPRESSIVE_OT_export_passes, EXPRESSIVE_OT_compute_descriptor,
            EXPRESSIVE_OT_add_material, EXPRESSIVE_OT_restore_materials,
            EXPRESSIVE_OT_setup_render_output,
-           EXPRESSIVE_OT_object_curvature)
+           EXPRESSIVE_OT_object_curvature,
+           EXPRESSIVE_OT_pick_shape, EXPRESSIVE_OT_create_asset_library)
 
 
 def register():

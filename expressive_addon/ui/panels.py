@@ -112,6 +112,8 @@ class EXPRESSIVE_PT_shading(bpy.types.Panel):
         layout = self.layout
         layout.operator_menu_enum("expressive.add_material", "style", icon='MATERIAL')
         layout.operator("expressive.restore_materials", icon='LOOP_BACK')
+        layout.operator("expressive.pick_shape", icon='EYEDROPPER')
+        layout.operator("expressive.create_asset_library", icon='ASSET_MANAGER')
 
 
 CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_descriptor, EXPRESSIVE_PT_shading, EXPRESSIVE_PT_output,
