@@ -13,7 +13,7 @@ import os
 
 import bpy
 
-from . import compat, descriptor_frames, exr, export, passes
+from . import compat, descriptor_frames, export, exr, handlers, passes
 
 _state = {"reported": set()}
 
@@ -92,14 +92,8 @@ HANDLERS = (("render_write", _on_render_write), ("render_init", _on_render_init)
 
 
 def register():
-    for name, fn in HANDLERS:
-        lst = getattr(bpy.app.handlers, name)
-        if fn not in lst:
-            lst.append(fn)
+    handlers.install(HANDLERS)
 
 
 def unregister():
-    for name, fn in HANDLERS:
-        lst = getattr(bpy.app.handlers, name)
-        while fn in lst:
-            lst.remove(fn)
+    handlers.remove(HANDLERS)

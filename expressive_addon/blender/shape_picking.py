@@ -47,7 +47,7 @@ import numpy as np
 import bpy
 
 from ..core import relief_paint, toon
-from . import descriptor_frames, images, node_builder, relief_maps
+from . import descriptor_frames, handlers, images, node_builder, relief_maps
 
 RELIEF_GROUP = "Expressive Relief Map"
 SCALE_INPUT = "Curvature Scale"
@@ -333,14 +333,8 @@ HANDLERS = (("undo_post", _resync_after_undo), ("redo_post", _resync_after_undo)
 
 
 def register():
-    for name, fn in HANDLERS:
-        lst = getattr(bpy.app.handlers, name)
-        if fn not in lst:
-            lst.append(fn)
+    handlers.install(HANDLERS)
 
 
 def unregister():
-    for name, fn in HANDLERS:
-        lst = getattr(bpy.app.handlers, name)
-        while fn in lst:
-            lst.remove(fn)
+    handlers.remove(HANDLERS)

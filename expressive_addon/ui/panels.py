@@ -3,12 +3,16 @@
 import bpy
 
 
-class EXPRESSIVE_PT_main(bpy.types.Panel):
-    bl_label = "Expressive"
-    bl_idname = "EXPRESSIVE_PT_main"
+class _RenderPanel:
+    """Where every Expressive panel lives: Properties editor, Render tab."""
     bl_space_type = 'PROPERTIES'
     bl_region_type = 'WINDOW'
     bl_context = "render"
+
+
+class EXPRESSIVE_PT_main(_RenderPanel, bpy.types.Panel):
+    bl_label = "Expressive"
+    bl_idname = "EXPRESSIVE_PT_main"
 
     def draw(self, context):
         layout = self.layout
@@ -16,13 +20,10 @@ class EXPRESSIVE_PT_main(bpy.types.Panel):
             layout.label(text="The scene has no active camera", icon='ERROR')
 
 
-class EXPRESSIVE_PT_output(bpy.types.Panel):
+class EXPRESSIVE_PT_output(_RenderPanel, bpy.types.Panel):
     bl_label = "Passes"
     bl_idname = "EXPRESSIVE_PT_output"
-    bl_parent_id = "EXPRESSIVE_PT_main"
-    bl_space_type = 'PROPERTIES'
-    bl_region_type = 'WINDOW'
-    bl_context = "render"
+    bl_parent_id = EXPRESSIVE_PT_main.bl_idname
 
     def draw(self, context):
         layout = self.layout
@@ -37,13 +38,10 @@ class EXPRESSIVE_PT_output(bpy.types.Panel):
         layout.operator("expressive.export_passes", icon='RENDER_ANIMATION')
 
 
-class EXPRESSIVE_PT_descriptor(bpy.types.Panel):
+class EXPRESSIVE_PT_descriptor(_RenderPanel, bpy.types.Panel):
     bl_label = "Descriptor"
     bl_idname = "EXPRESSIVE_PT_descriptor"
-    bl_parent_id = "EXPRESSIVE_PT_main"
-    bl_space_type = 'PROPERTIES'
-    bl_region_type = 'WINDOW'
-    bl_context = "render"
+    bl_parent_id = EXPRESSIVE_PT_main.bl_idname
 
     def draw(self, context):
         layout = self.layout
@@ -77,13 +75,10 @@ class EXPRESSIVE_PT_descriptor(bpy.types.Panel):
                 layout.operator("expressive.setup_render_output")
 
 
-class EXPRESSIVE_PT_object_curvature(bpy.types.Panel):
+class EXPRESSIVE_PT_object_curvature(_RenderPanel, bpy.types.Panel):
     bl_label = "Object Curvature"
     bl_idname = "EXPRESSIVE_PT_object_curvature"
-    bl_parent_id = "EXPRESSIVE_PT_main"
-    bl_space_type = 'PROPERTIES'
-    bl_region_type = 'WINDOW'
-    bl_context = "render"
+    bl_parent_id = EXPRESSIVE_PT_main.bl_idname
     bl_options = {'DEFAULT_CLOSED'}
 
     def draw(self, context):
@@ -100,13 +95,10 @@ class EXPRESSIVE_PT_object_curvature(bpy.types.Panel):
         col.label(text="_dir1, _dir2 (object space, 1/unit, convex > 0)")
 
 
-class EXPRESSIVE_PT_shading(bpy.types.Panel):
+class EXPRESSIVE_PT_shading(_RenderPanel, bpy.types.Panel):
     bl_label = "Shading"
     bl_idname = "EXPRESSIVE_PT_shading"
-    bl_parent_id = "EXPRESSIVE_PT_main"
-    bl_space_type = 'PROPERTIES'
-    bl_region_type = 'WINDOW'
-    bl_context = "render"
+    bl_parent_id = EXPRESSIVE_PT_main.bl_idname
 
     def draw(self, context):
         layout = self.layout
@@ -120,11 +112,4 @@ CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_descriptor, EXPRESSIVE_PT_shading, 
            EXPRESSIVE_PT_object_curvature)
 
 
-def register():
-    for cls in CLASSES:
-        bpy.utils.register_class(cls)
-
-
-def unregister():
-    for cls in reversed(CLASSES):
-        bpy.utils.unregister_class(cls)
+register, unregister = bpy.utils.register_classes_factory(CLASSES)

@@ -6,6 +6,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
+import expressive_addon  # noqa: E402
 from expressive_addon.blender import compat  # noqa: E402
 from bpy_scenes import reset, add_camera, add_sphere, add_light  # noqa: E402
 
@@ -27,3 +28,11 @@ def sphere_scene():
         scene.render.resolution_percentage = 100
         return scene
     return make
+
+
+@pytest.fixture
+def registered():
+    """The add-on registered as Blender registers it, for the length of the test."""
+    expressive_addon.register()
+    yield
+    expressive_addon.unregister()

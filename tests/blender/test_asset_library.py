@@ -7,18 +7,10 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-import expressive_addon  # noqa: E402
 from expressive_addon.blender import (  # noqa: E402
     asset_library, compat, images, node_builder, relief_maps)
 
 from bpy_scenes import reset  # noqa: E402
-
-
-@pytest.fixture
-def registered():
-    expressive_addon.register()
-    yield
-    expressive_addon.unregister()
 
 
 @pytest.fixture

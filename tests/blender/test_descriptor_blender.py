@@ -7,18 +7,10 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-import expressive_addon  # noqa: E402
 from expressive_addon.blender import descriptor_frames, exr, export, images, passes  # noqa: E402
 from expressive_addon.core import aov  # noqa: E402
 
 EXACT = descriptor_frames.DescriptorSettings(foreshortening=1.0, iterations=0, units='WORLD')
-
-
-@pytest.fixture
-def registered():
-    expressive_addon.register()
-    yield
-    expressive_addon.unregister()
 
 
 @pytest.mark.render

@@ -16,13 +16,6 @@ from bpy_scenes import reset, add_camera, add_sphere  # noqa: E402
 NAMES = ("expressive_k1", "expressive_k2", "expressive_mean", "expressive_dir1", "expressive_dir2")
 
 
-@pytest.fixture
-def registered():
-    expressive_addon.register()
-    yield
-    expressive_addon.unregister()
-
-
 def attr(mesh, name):
     a = mesh.attributes[name]
     width = 3 if a.data_type == 'FLOAT_VECTOR' else 1

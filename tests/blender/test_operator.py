@@ -6,16 +6,8 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-import expressive_addon  # noqa: E402
 
 from bpy_scenes import reset, add_camera, add_sphere  # noqa: E402
-
-
-@pytest.fixture
-def registered():
-    expressive_addon.register()
-    yield
-    expressive_addon.unregister()
 
 
 @pytest.mark.render

@@ -7,7 +7,6 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-import expressive_addon  # noqa: E402
 from expressive_addon.blender import (  # noqa: E402
     descriptor_frames, images, materials, node_builder, passes, relief_maps, shape_picking)
 from expressive_addon.core import relief_paint  # noqa: E402
@@ -18,13 +17,6 @@ W, H = 64, 48
 CENTRE = (W // 2, H // 2)      # pixel (x, y), origin bottom-left: the sphere's centre
 ALPHA = 12.0                   # on the group node: tanh(12 / 21.3 px) ~ 0.5, mid-domain
 RADIUS = 0.15
-
-
-@pytest.fixture
-def registered():
-    expressive_addon.register()
-    yield
-    expressive_addon.unregister()
 
 
 @pytest.fixture
