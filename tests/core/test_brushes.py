@@ -1,0 +1,232 @@
+"""Implicit brushes (thesis chapter 8) on the profiles of synthetic fields."""
+
+import numpy as np
+import pytest
+
+from expressive_addon.core import brushes, lines
+from expressive_addon.core.brushes import composite, render, splat, tone_map, value_noise, weights
+from expressive_addon.core.lines import Profiles, extract_profiles
+
+S = 4.0
+N = 161
+C = (N - 1) / 2
+
+
+def wavy(n=N, shift=(0, 0)):
+    row, col = np.mgrid[0:n, 0:n].astype(np.float64)
+    x = col - C - shift[0]
+    y = C - row - shift[1]
+    r = np.hypot(x, y)
+    h = np.cos(r / S) / (1 + 0.2 * r / S)
+    d = np.stack((x, y), -1) / np.maximum(r, 1e-9)[..., None]
+    anchor = np.stack((x, y), -1)           # object-space position of the surface
+    return h.astype(np.float32), d.astype(np.float32), anchor, r
+
+
+def runs(mask_1d):
+    """Lengths of the runs of True."""
+    m = np.concatenate(([0], mask_1d.astype(int), [0]))
+    d = np.diff(m)
+    return np.flatnonzero(d == -1) - np.flatnonzero(d == 1)
+
+
+def single_pixel_profile(n, direction):
+    z = np.zeros((n, n), np.float32)
+    valid = np.zeros((n, n), bool)
+    valid[n // 2, n // 2] = True
+    dirs = np.zeros((n, n, 2), np.float32)
+    dirs[n // 2, n // 2] = direction
+    return Profiles(offset=z.copy(), height=np.where(valid, 1, 0).astype(np.float32),
+                    curvature=np.where(valid, -1, 0).astype(np.float32),
+                    step=np.ones((n, n), np.float32), direction=dirs, valid=valid)
+
+
+def test_ink_is_binary_and_thin():
+    h, d, _, r = wavy()
+    p = extract_profiles(h, d)
+    out = render(p, "ink", size=1.0)
+    assert out.dtype == np.float32 and out.shape == (N, N, 4)
+    a = out[..., 3]
+    assert set(np.unique(a).tolist()) <= {0.0, 1.0}
+    assert np.allclose(out[..., :3], 0)                  # black ink
+    for ray in (a[int(C), int(C) + 8:], a[int(C) + 8:, int(C)], a[int(C), :int(C) - 8]):
+        widths = runs(ray > 0)
+        assert len(widths) == 3 and widths.max() <= 2
+    # Across the rings diagonally too (a ray may pass between staircase steps).
+    assert runs(np.diagonal(a)[int(C) + 8:] > 0).max() <= 2
+    # Lines lie on the rings.
+    rings = np.array([24.78, 50.04, 75.23])
+    on = (a > 0) & (r > 8) & (r < 88)
+    assert np.min(np.abs(r[on][:, None] - rings[None]), 1).max() < 1.5
+
+
+def test_pencil_fades_with_profile_height():
+    h, d, _, r = wavy()
+    p = extract_profiles(h, d)
+    out = render(p, "pencil", size=1.0, height_scale=1.0, pencil_sigma=0.7)
+    a = out[..., 3]
+    peaks = [a[(np.abs(r - R) < 1.5)].max() for R in (24.78, 50.04, 75.23)]
+    assert peaks[0] > peaks[1] > peaks[2] > 0
+    assert set(np.unique(a).tolist()) - {0.0, 1.0}          # not binary
+
+
+def test_airbrush_spreads_around_smooth_details():
+    z = np.zeros((1, 2), np.float32)
+    p = Profiles(offset=np.full((1, 2), 2, np.float32), height=np.ones((1, 2), np.float32),
+                 curvature=np.array([[-1.0, -0.05]], np.float32), step=np.ones((1, 2), np.float32),
+                 direction=np.zeros((1, 2, 2), np.float32), valid=np.ones((1, 2), bool))
+    w = weights(p, "airbrush")
+    assert w[0, 1] > w[0, 0] > 0
+    flat = Profiles(**{**p.__dict__, "curvature": np.full((1, 2), -1e-6, np.float32)})
+    assert np.all(weights(flat, "airbrush") == 0)            # nearly flat: skipped
+    w = weights(p, "custom", lam=0.5, sigma=lambda q: np.full(q.offset.shape, 2.0))
+    assert np.allclose(w, 0.5 * np.exp(-0.5))
+
+
+@pytest.mark.parametrize("angle", [0.0, 30.0, 55.0])
+def test_square_footprint_follows_the_skeleton(angle):
+    n = 31
+    a = np.radians(angle)
+    theta = (np.cos(a), np.sin(a))
+    p = single_pixel_profile(n, theta)
+    out = render(p, "ink", footprint="square", size=11.0)
+    row, col = np.mgrid[0:n, 0:n]
+    ox, oy = col - n // 2, n // 2 - row
+    u = ox * -theta[1] + oy * theta[0]           # along the skeleton
+    v = ox * theta[0] + oy * theta[1]            # across it
+    expected = (np.abs(u) <= 5.5) & (np.abs(v) <= 5.5)
+    assert np.array_equal(out[..., 3] > 0, expected)
+
+
+def test_image_footprint_orientation():
+    n = 31
+    fp = np.zeros((8, 8), np.float32)
+    fp[:4] = 1                                   # the v > 0 half (row 0 = top = +v)
+    theta = (0.0, 1.0)                           # profile direction up: skeleton horizontal
+    out = render(single_pixel_profile(n, theta), "ink", footprint=fp, size=12.0)
+    a = out[..., 3]
+    assert a[: n // 2].sum() > 10 and a[n // 2 + 2:].sum() == 0
+    theta = (1.0, 0.0)                           # +v now points right
+    a = render(single_pixel_profile(n, theta), "ink", footprint=fp, size=12.0)[..., 3]
+    assert a[:, n // 2 + 1:].sum() > 10 and a[:, : n // 2 - 1].sum() == 0
+    proc = render(single_pixel_profile(n, theta), "ink", size=12.0,
+                  footprint=lambda u, v: np.clip(1 - 2 * np.hypot(u, v), 0, 1))[..., 3]
+    assert proc[n // 2, n // 2] == 1 and 0 < proc[n // 2, n // 2 + 3] < 1
+
+
+def test_scale_with_height():
+    n = 41
+    p = single_pixel_profile(n, (1.0, 0.0))
+    big = render(p, "ink", size=20.0, scale_with_height=1.0)[..., 3]
+    p.height[n // 2, n // 2] = 0.25
+    small = render(p, "ink", size=20.0, scale_with_height=1.0)[..., 3]
+    assert (big > 0).sum() > 8 * (small > 0).sum()
+
+
+def test_tone_map_keeps_ratios_and_range():
+    rng = np.random.default_rng(1)
+    I = rng.uniform(0, 5, (20, 20, 4)).astype(np.float32)
+    T = tone_map(I)
+    assert T.dtype == np.float32 and T.min() >= 0 and T.max() <= 1 + 1e-6
+    ratio = I / I[..., 3:4]
+    assert np.allclose(T / T[..., 3:4], ratio, rtol=1e-5)
+    assert np.allclose(T.max(axis=2), 1)                       # all over 1 here
+    small = rng.uniform(0, 1, (5, 5, 4)).astype(np.float32)
+    assert np.allclose(tone_map(small), small)
+    with pytest.raises(ValueError):
+        tone_map(I[..., :3])
+
+
+def test_colour_sources():
+    h, d, _, r = wavy(81)
+    p = extract_profiles(h, d)
+    img = np.empty((81, 81, 3), np.float32)
+    img[:] = (0.2, 0.4, 0.8)
+    out = render(p, "ink", size=2.0, color_image=img)
+    m = out[..., 3] > 0
+    assert m.any() and np.allclose(out[m, :3] / out[m, 3:4], (0.2, 0.4, 0.8), atol=1e-5)
+    out = render(p, "ink", size=1.0, ramp=[(1, 0, 0), (0, 0, 1)])
+    m = out[..., 3] > 0
+    inner = m & (r < 35)
+    outer = m & (r > 45)
+    assert out[inner, 2].mean() > out[outer, 2].mean()           # higher = bluer
+
+
+def test_noise_is_anchored_to_the_surface_no_shower_door():
+    h, d, anchor, _ = wavy(121)
+    dx, dy = 3, -2                     # shift in pixels: +x right, +y up
+    h2, d2, anchor2, _ = wavy(121, shift=(dx, dy))
+    args = dict(size=3.0, interruptions=1.0, paper=0.6, noise_scale=6.0)
+    a = render(extract_profiles(h, d), "pencil", anchor=anchor, **args)
+    b = render(extract_profiles(h2, d2), "pencil", anchor=anchor2, **args)
+    # b(row, col) = a(row + dy, col - dx)
+    sa = a[20:100, 20:100]
+    sb = b[20 - dy:100 - dy, 20 + dx:100 + dx]
+    assert np.abs(sa).max() > 0.2
+    assert np.allclose(sa, sb, atol=1e-5)
+    # The noise really modulates the lines.
+    plain = render(extract_profiles(h, d), "pencil", size=3.0)
+    assert np.abs(plain - a).max() > 0.1
+    # Without the anchor a paper texture sits on the screen and does not follow.
+    a0 = render(extract_profiles(h, d), "pencil", size=3.0, paper=0.6, noise_scale=6.0)
+    b0 = render(extract_profiles(h2, d2), "pencil", size=3.0, paper=0.6, noise_scale=6.0)
+    assert not np.allclose(a0[20:100, 20:100], b0[20 - dy:100 - dy, 20 + dx:100 + dx], atol=1e-3)
+
+
+def test_value_noise():
+    x = np.random.default_rng(0).uniform(-50, 50, (1000, 3))
+    v = value_noise(x)
+    assert v.dtype == np.float32 and v.min() >= 0 and v.max() <= 1 and v.std() > 0.05
+    assert np.array_equal(v, value_noise(x))
+    assert not np.array_equal(v, value_noise(x, seed=3))
+    near = value_noise(x + 1e-4)
+    assert np.abs(near - v).max() < 1e-2                         # continuous
+    assert value_noise(np.array([[np.nan, 0.0]]))[0] == 0.5
+    with pytest.raises(ValueError):
+        value_noise(np.zeros((3, 4)))
+
+
+def test_composite_order():
+    H, W = 4, 5
+    red = np.zeros((H, W, 4), np.float32)
+    red[..., 0] = red[..., 3] = 1
+    half_blue = np.zeros((H, W, 4), np.float32)
+    half_blue[..., 2] = half_blue[..., 3] = 0.5
+    out = composite([red, half_blue], (1, 1, 1))
+    assert np.allclose(out, (0.5, 0, 0.5))
+    out = composite([half_blue, red], np.zeros((H, W, 3)))
+    assert np.allclose(out, (1, 0, 0))
+    with pytest.raises(ValueError):
+        composite([red, half_blue[:2]])
+    with pytest.raises(ValueError):
+        composite([])
+
+
+def test_bad_inputs():
+    n = 21
+    p = single_pixel_profile(n, (1.0, 0.0))
+    with pytest.raises(ValueError, match="larger than"):
+        render(p, "ink", size=50.0)
+    with pytest.raises(ValueError, match="mode"):
+        render(p, "felt")
+    with pytest.raises(ValueError, match="footprint"):
+        render(p, "ink", footprint="star")
+    with pytest.raises(ValueError, match="footprint"):
+        render(p, "ink", footprint=np.full((3, 3), np.nan))
+    with pytest.raises(ValueError, match="anchor"):
+        render(p, "ink", anchor=np.zeros((n, n)), interruptions=0.5)
+    with pytest.raises(ValueError, match="direction"):
+        splat(np.ones((n, n)), (0, 0, 0), np.zeros((n, 3, 2)), 3.0)
+    with pytest.raises(ValueError, match="color"):
+        render(p, "ink", color=(1, 0))
+    with pytest.raises(ValueError, match="custom"):
+        weights(p, "custom")
+    with pytest.raises(ValueError, match="paper"):
+        render(p, "ink", paper=2)
+    # NaN in the profiles: masked, not propagated.
+    q = Profiles(**{k: np.array(v) for k, v in p.__dict__.items()})
+    q.offset[n // 2, n // 2] = np.nan
+    q.valid[0, 0] = True
+    q.height[0, 0] = np.nan
+    out = render(q, "pencil", size=3.0)
+    assert np.all(np.isfinite(out)) and out[..., 3].max() == 0
