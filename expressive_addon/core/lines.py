@@ -288,7 +288,7 @@ def extract_profiles(height, direction, singularity=None, samples=4) -> Profiles
 
     # Singularity scan: tau+- in units of the unit step.
     tau = np.full((H, W), k + 1, _F32)
-    for sgn in (1, -1):
+    for sgn in ((1, -1) if g.any() else ()):
         acc = np.zeros((H, W), _F32)
         for j in range(1, k + 1):
             acc += _bilinear(gp, rows + (sgn * j) * drow, cols + (sgn * j) * dcol)
