@@ -27,7 +27,7 @@ import os
 
 import bpy
 
-from . import compat, lit_spheres, node_builder, relief_maps
+from . import compat, materials, node_builder
 
 LIBRARY_NAME = "Expressive Rendering"
 FILE_NAME = "expressive_node_groups.blend"
@@ -87,8 +87,7 @@ def write_library(path, overwrite=False):
     if os.path.exists(path) and not overwrite:
         raise FileExistsError("%s exists: enable Overwrite to replace it" % path)
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    relief_maps.ensure_presets()      # the groups' default images go into the file with them
-    lit_spheres.ensure_images()
+    materials.ensure_default_images()  # the groups' default images go into the file with them
     defs = node_builder.load_definitions()
     groups = node_builder.ensure_all()
     marked, emptied = [], []

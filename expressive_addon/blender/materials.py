@@ -54,11 +54,15 @@ def _output_node(nt):
     return outs[0] if outs else nt.nodes.new('ShaderNodeOutputMaterial')
 
 
+def ensure_default_images():
+    """The images the style groups read by default: relief-map / X-Toon presets, lit spheres."""
+    relief_maps.ensure_presets()
+    lit_spheres.ensure_images()
+
+
 def styled_copy(mat, style_id, object_space=False):
     """A new material: ``mat`` (or a fresh one) with the style wired to its output."""
     group_name, st = style_by_id(style_id)
-    relief_maps.ensure_presets()  # the preset images the toon groups read
-    lit_spheres.ensure_images()    # and those of the lit-sphere style
     group = node_builder.ensure_group(group_name)
     if mat is None:
         new = bpy.data.materials.new("Expressive %s" % st["label"])
@@ -88,8 +92,6 @@ def styled_copy(mat, style_id, object_space=False):
     if shader is None:
         raise ValueError("style group %r has no Shader output" % group_name)
     nt.links.new(shader, out.inputs["Surface"])
-    if not object_space:
-        annotate_missing(new, node_builder.bind_images())
     return new
 
 
@@ -164,6 +166,7 @@ def apply_style(obj, style_id, object_space=False):
         raise ValueError("object %r is a %s: styles go on meshes" % (obj.name, obj.type))
     if not obj.material_slots:
         obj.data.materials.append(None)
+    ensure_default_images()
     made = []
     for slot in obj.material_slots:
         old = slot.material
@@ -179,6 +182,10 @@ def apply_style(obj, style_id, object_space=False):
         if protected:
             new[FAKE_KEY] = True
         made.append(new)
+    if not object_space:
+        missing = node_builder.bind_images()
+        for new in made:
+            annotate_missing(new, missing)
     return made
 
 
