@@ -39,8 +39,24 @@ ensure_mesa() {
   fi
 }
 
+ensure_chromium() {
+  # tests/blender/test_contact_sheet.py opens the gallery's index.html in headless Chromium.
+  local name
+  for name in chromium chromium-browser google-chrome google-chrome-stable; do
+    if command -v "$name" >/dev/null 2>&1; then return 0; fi
+  done
+  if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+    echo "installing headless Chromium" >&2
+    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
+      || echo "warning: could not install Chromium; the contact-sheet test will fail" >&2
+  else
+    echo "warning: Chromium not found and cannot install it; the contact-sheet test will fail" >&2
+  fi
+}
+
 lines=("$@"); [ ${#lines[@]} -gt 0 ] || lines=(4.5 5.2)
 ensure_mesa
+ensure_chromium
 for line in "${lines[@]}"; do
   py_minor="${PY[$line]:?unknown Blender line $line}"; bpy_ver="${BPY[$line]}"
   venv="$ENVS/bpy-$line"
