@@ -56,3 +56,39 @@ def projection_matrix(projection, *, lens, sensor_width, sensor_height, sensor_f
         m[2, 3] = -(f + n) / (f - n)
         m[3, 3] = 1.0
     return m
+
+
+def unproject(depth, projection, projection_matrix, matrix_world, full_size, region):
+    """World position (H, W, 3) float64 of each pixel centre at its view-axis
+    ``depth`` (NaN on background): the inverse of the camera projection.
+
+    ``projection`` 'PERSP' or 'ORTHO'; ``projection_matrix`` the 4x4
+    camera-to-clip matrix of the full frame (``full_size`` = (W, H) pixels);
+    ``region`` = (x0, y0, w, h) of the rendered part, y0 from the top;
+    ``matrix_world`` 4x4 camera-to-world. Row 0 of ``depth`` is the top.
+    Used as an anchor for coherent noise: the same surface point keeps its
+    coordinates while the camera moves.
+    """
+    d = np.asarray(depth, np.float64)
+    if d.ndim != 2:
+        raise ValueError("depth must have shape (H, W); got %s" % (d.shape,))
+    H, W = d.shape
+    P = np.asarray(projection_matrix, np.float64)
+    M = np.asarray(matrix_world, np.float64)
+    Wf, Hf = float(full_size[0]), float(full_size[1])
+    x0, y0 = float(region[0]), float(region[1])
+    rows, cols = np.mgrid[0:H, 0:W].astype(np.float64)
+    ndc_x = 2.0 * (cols + x0 + 0.5) / Wf - 1.0
+    ndc_y = 1.0 - 2.0 * (rows + y0 + 0.5) / Hf
+    ok = np.isfinite(d) & (d > 0)
+    d = np.where(ok, d, np.nan)
+    if projection == 'ORTHO':
+        x = (ndc_x - P[0, 3] - P[0, 2] * -d) / P[0, 0]
+        y = (ndc_y - P[1, 3] - P[1, 2] * -d) / P[1, 1]
+    elif projection == 'PERSP':
+        x = d * (ndc_x + P[0, 2]) / P[0, 0]
+        y = d * (ndc_y + P[1, 2]) / P[1, 1]
+    else:
+        raise ValueError("projection must be 'PERSP' or 'ORTHO'; got %r" % (projection,))
+    cam = np.stack((x, y, -d, np.ones_like(d)), axis=-1)
+    return (cam @ M.T)[..., :3]
