@@ -149,6 +149,39 @@ def compositor_tree(scene):
     return scene.node_tree if scene.use_nodes else None
 
 
+def ensure_compositor_tree(scene):
+    """``(tree, output_node, created)``: the scene's compositor tree, made with a
+    Render Layers node wired to its output when there is none. ``output_node``
+    is the Composite node (4.5) or Group Output (5.x), None if absent."""
+    import bpy
+    tree = compositor_tree(scene)
+    created = tree is None
+    if created:
+        if IS_5:
+            tree = bpy.data.node_groups.new("Compositing", 'CompositorNodeTree')
+            tree.interface.new_socket("Image", in_out='OUTPUT', socket_type='NodeSocketColor')
+            rl = tree.nodes.new('CompositorNodeRLayers')
+            out = tree.nodes.new('NodeGroupOutput')
+            out.location = (400, 0)
+            tree.links.new(rl.outputs["Image"], out.inputs[0])
+            scene.compositing_node_group = tree
+        else:
+            scene.use_nodes = True
+            tree = scene.node_tree
+    kind = 'NodeGroupOutput' if IS_5 else 'CompositorNodeComposite'
+    out = next((n for n in tree.nodes if n.bl_idname == kind), None)
+    return tree, out, created
+
+
+def alpha_over_sockets(node):
+    """``(factor, background, foreground)`` inputs of a CompositorNodeAlphaOver
+    (4.5: Fac, Image, Image_001; 5.x: Background, Foreground, Fac)."""
+    ins = {s.identifier: s for s in node.inputs}
+    if "Background" in ins:
+        return ins["Fac"], ins["Background"], ins["Foreground"]
+    return ins["Fac"], ins["Image"], ins["Image_001"]
+
+
 # --------------------------------------------------------------------------
 # Node trees of materials and worlds
 

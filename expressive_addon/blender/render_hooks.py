@@ -5,15 +5,18 @@ writes as a multilayer EXR with Normal and Z passes gets its descriptor
 written beside it into the Expressive output folder as
 ``descriptor.<frame>.exr`` (passes + descriptor AOVs). This works per frame,
 so a farm that splits the frame range over machines gets the same files.
-The handler only reads the written file and writes its own: it never changes
-the scene, and an error is reported (once per render) without stopping it.
+When ``scene.expressive.lines_on_render`` is on, the same written frame gets
+its line layers drawn (:mod:`lines_stage`): ``lines.<frame>.png`` and one
+image per layer. The handler only reads the written file and writes its own:
+it never changes the scene, and an error is reported (once per render)
+without stopping it.
 """
 
 import os
 
 import bpy
 
-from . import compat, descriptor_frames, export, exr, handlers, passes
+from . import compat, descriptor_frames, export, exr, handlers, lines_stage, passes
 
 _state = {"reported": set()}
 
@@ -29,18 +32,22 @@ def output_path(scene, frame):
     return exr.frame_path(folder, frame, "descriptor")
 
 
-def descriptor_for_written_frame(scene, frame=None):
-    """Compute and write the descriptor of the frame Blender just wrote. Returns the path or None."""
-    st = scene.expressive
-    frame = scene.frame_current if frame is None else frame
+def _written_passes(scene, frame):
     src = scene.render.frame_path(frame=frame)
     if not os.path.exists(src):
         raise FileNotFoundError("Blender's output %r for frame %d is missing" % (src, frame))
+    return passes.from_render_file(src, scene, frame)
+
+
+def descriptor_for_written_frame(scene, frame=None, p=None):
+    """Compute and write the descriptor of the frame Blender just wrote. Returns the path or None."""
+    st = scene.expressive
+    frame = scene.frame_current if frame is None else frame
     out = output_path(scene, frame)
     if os.path.exists(out) and not st.overwrite:
         _report("kept existing %s (enable Overwrite to replace it)" % out)
         return None
-    p = passes.from_render_file(src, scene, frame)
+    p = p or _written_passes(scene, frame)
     export.check_writable(os.path.dirname(out))
     # NumPy inside render handlers: the GPU module may not be used from the
     # render thread, and starting it on 4.5 would need a render of its own.
@@ -49,17 +56,45 @@ def descriptor_for_written_frame(scene, frame=None):
     return p.save(out, extra, meta)
 
 
+def lines_for_written_frame(scene, frame=None, p=None):
+    """Draw and write the line layers of the frame Blender just wrote. Returns the paths."""
+    st = scene.expressive
+    frame = scene.frame_current if frame is None else frame
+    folder = export.resolve_folder(st.output_dir)
+    if lines_stage.is_done(folder, frame) and not st.overwrite:
+        _report("kept existing lines of frame %d in %s (enable Overwrite to replace them)"
+                % (frame, folder))
+        return []
+    settings = lines_stage.LinesSettings.from_scene(scene)
+    p = p or _written_passes(scene, frame)
+    export.check_writable(folder)
+    paths, warnings = lines_stage.lines_for_passes(p, settings, folder, overwrite=True)
+    for w in warnings:
+        _report(w)
+    return paths
+
+
 @bpy.app.handlers.persistent
 def _on_render_write(scene, *_args):
     st = getattr(scene, "expressive", None)
-    if st is None or not st.descriptor_on_render:
+    if st is None or not (st.descriptor_on_render or st.lines_on_render):
         return
-    try:
-        path = descriptor_for_written_frame(scene)
-        if path:
-            print("Expressive: wrote %s" % path)
-    except (ValueError, OSError, RuntimeError) as exc:
-        _report("descriptor of frame %d not written: %s" % (scene.frame_current, exc))
+    frame = scene.frame_current
+    p = None
+    if st.descriptor_on_render:
+        try:
+            p = _written_passes(scene, frame)
+            path = descriptor_for_written_frame(scene, frame, p)
+            if path:
+                print("Expressive: wrote %s" % path)
+        except (ValueError, OSError, RuntimeError) as exc:
+            _report("descriptor of frame %d not written: %s" % (frame, exc))
+    if st.lines_on_render:
+        try:
+            for path in lines_for_written_frame(scene, frame, p)[-1:]:
+                print("Expressive: wrote %s" % path)
+        except (ValueError, KeyError, OSError, RuntimeError) as exc:
+            _report("lines of frame %d not written: %s" % (frame, exc))
 
 
 @bpy.app.handlers.persistent

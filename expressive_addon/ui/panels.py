@@ -108,7 +108,83 @@ class EXPRESSIVE_PT_shading(_RenderPanel, bpy.types.Panel):
         layout.operator("expressive.create_asset_library", icon='ASSET_MANAGER')
 
 
-CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_descriptor, EXPRESSIVE_PT_shading, EXPRESSIVE_PT_output,
+class EXPRESSIVE_UL_line_layers(bpy.types.UIList):
+    """The line layers, drawn in list order (the first at the bottom)."""
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index=0):
+        row = layout.row(align=True)
+        row.prop(item, "enabled", text="")
+        row.prop(item, "name", text="", emboss=False)
+        row.label(text=item.bl_rna.properties["kind"].enum_items[item.kind].name)
+
+
+class EXPRESSIVE_PT_lines(_RenderPanel, bpy.types.Panel):
+    bl_label = "Lines"
+    bl_idname = "EXPRESSIVE_PT_lines"
+    bl_parent_id = EXPRESSIVE_PT_main.bl_idname
+
+    def draw(self, context):
+        layout = self.layout
+        st = context.scene.expressive
+        row = layout.row()
+        row.template_list("EXPRESSIVE_UL_line_layers", "", st, "line_layers", st,
+                          "line_layer_index", rows=3)
+        col = row.column(align=True)
+        col.operator_menu_enum("expressive.line_layer_add", "kind", text="", icon='ADD')
+        col.operator("expressive.line_layer_remove", text="", icon='REMOVE')
+        col.separator()
+        col.operator("expressive.line_layer_move", text="", icon='TRIA_UP').direction = 'UP'
+        col.operator("expressive.line_layer_move", text="", icon='TRIA_DOWN').direction = 'DOWN'
+        layout.use_property_split = True
+        if 0 <= st.line_layer_index < len(st.line_layers):
+            l = st.line_layers[st.line_layer_index]
+            box = layout.column()
+            box.prop(l, "kind")
+            box.prop(l, "iterations")
+            box.prop(l, "height_scale")
+            box.prop(l, "threshold")
+            box.prop(l, "mode")
+            if l.mode == 'ink':
+                box.prop(l, "ink_width")
+            elif l.mode == 'pencil':
+                box.prop(l, "pencil_sigma")
+            box.prop(l, "footprint")
+            if l.footprint == 'IMAGE':
+                box.prop(l, "footprint_image")
+            box.prop(l, "size")
+            box.prop(l, "scale_with_height")
+            box.prop(l, "color_source")
+            if l.color_source == 'FIXED':
+                box.prop(l, "color")
+            elif l.color_source == 'RAMP':
+                box.prop(l, "ramp_low")
+                box.prop(l, "ramp_high")
+            box.prop(l, "opacity")
+            sub = box.column(heading="Noise")
+            sub.prop(l, "paper")
+            sub.prop(l, "interruptions")
+            sub.prop(l, "noise_scale")
+            sub.prop(l, "seed")
+            box.prop(l, "samples")
+        layout.separator()
+        layout.prop(st, "lines_background")
+        if st.lines_background == 'PAPER':
+            layout.prop(st, "paper_color")
+        layout.prop(st, "lines_write_layers")
+        layout.operator("expressive.render_lines", icon='RENDER_STILL')
+        layout.prop(st, "lines_on_render")
+        if st.lines_on_render:
+            from ..blender import render_hooks
+            problems = render_hooks.check_render_setup(context.scene)
+            for msg in problems:
+                layout.label(text=msg[:1].upper() + msg[1:], icon='ERROR')
+            if problems:
+                layout.operator("expressive.setup_render_output")
+        layout.operator("expressive.lines_to_compositor", icon='NODE_COMPOSITING')
+
+
+CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_descriptor, EXPRESSIVE_PT_shading,
+           EXPRESSIVE_UL_line_layers, EXPRESSIVE_PT_lines, EXPRESSIVE_PT_output,
            EXPRESSIVE_PT_object_curvature)
 
 

@@ -1,12 +1,139 @@
 """Settings stored in the .blend (``scene.expressive``)."""
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty,
+                       FloatVectorProperty, IntProperty, PointerProperty, StringProperty)
 
 
 def _refresh_descriptor_update(self, context):
     from ..blender import frame_refresh
     frame_refresh.on_toggle(self, context)
+
+
+LINE_KINDS = [
+    ('contour', "Occluding Contours", "Depth discontinuities: silhouettes and occlusions "
+     "(maxima of the depth gradient, thesis table 7.1)"),
+    ('surface_edge', "Surface Edges", "Creases where the normal turns quickly (maxima of the "
+     "normal gradient)"),
+    ('luminance_edge', "Luminance Edges", "Edges of the rendered image: shadows, textures "
+     "(maxima of the luminance gradient)"),
+    ('ridge', "Ridges", "Apparent ridges: maxima of the largest curvature along its direction "
+     "(uses the descriptor)"),
+    ('valley', "Valleys", "Apparent valleys: minima of the smallest curvature (uses the "
+     "descriptor)"),
+    ('inflection', "Inflections", "Where the mean curvature changes fastest, between convex "
+     "and concave (uses the descriptor)"),
+]
+
+
+def _line_layer_kind_update(self, context):
+    # A new line type starts from its own default strength.
+    self.height_scale = 0.0
+
+
+class ExpressiveLineLayer(bpy.types.PropertyGroup):
+    """One line layer: one line definition, one brush style (thesis ch. 7-8)."""
+    name: StringProperty(name="Name", description="Layer name; also names its image file",
+                         default="Lines")
+    enabled: BoolProperty(name="Enabled", description="Draw this layer", default=True)
+    kind: EnumProperty(name="Type", description="Which lines this layer draws", items=LINE_KINDS,
+                       default='contour', update=_line_layer_kind_update)
+    iterations: IntProperty(
+        name="Scale", description="Diffusion steps on the feature before lines are found: more "
+        "steps keep only larger features (ridges and valleys use the descriptor's scale)",
+        default=0, min=0, max=500, soft_max=60)
+    samples: IntProperty(
+        name="Profile Samples", description="k: each pixel fits a cubic to 2k+1 samples across "
+        "the line; larger values find wider lines", default=4, min=1, max=16)
+    mode: EnumProperty(
+        name="Weight", description="How the brush weight falls off away from the line's skeleton",
+        items=[('ink', "Ink", "Binary, thin lines of constant width"),
+               ('pencil', "Pencil", "Lines fade with the strength (profile height) of the feature"),
+               ('airbrush', "Airbrush", "Lines spread around smooth features (from the profile "
+                "curvature)")],
+        default='ink')
+    footprint: EnumProperty(
+        name="Footprint", description="Shape of the brush stamped on every line pixel",
+        items=[('disk', "Disk", "A round brush"),
+               ('square', "Square", "A square brush oriented along the line"),
+               ('IMAGE', "Image", "A greyscale image (its alpha, else its luminance), oriented "
+                "along the line")],
+        default='disk')
+    footprint_image: PointerProperty(
+        name="Footprint Image", type=bpy.types.Image,
+        description="Brush image (saved on disk); its up direction points across the line")
+    size: FloatProperty(name="Size", description="Brush size in pixels", default=3.0, min=0.1,
+                        max=512.0, soft_max=30.0)
+    ink_width: FloatProperty(
+        name="Ink Width", description="Ink: pixels closer than half this width to the skeleton "
+        "stamp the brush", default=1.0, min=0.01, max=64.0, soft_max=4.0)
+    pencil_sigma: FloatProperty(
+        name="Softness", description="Pencil: width (pixels) of the Gaussian fall-off around "
+        "the skeleton", default=1.0, min=0.01, max=64.0, soft_max=5.0)
+    height_scale: FloatProperty(
+        name="Strength Scale", description="Feature strength at which a line is fully drawn "
+        "(0: the line type's default). Units depend on the type: relative depth step for "
+        "contours, curvature for ridges and valleys", default=0.0, min=0.0, soft_max=1.0,
+        precision=4)
+    threshold: FloatProperty(
+        name="Threshold", description="Features weaker than this fraction of the strength "
+        "scale get no line", default=0.2, min=0.0, max=1.0, subtype='FACTOR')
+    scale_with_height: BoolProperty(
+        name="Size Follows Strength", description="Thinner brush on weaker features",
+        default=False)
+    color_source: EnumProperty(
+        name="Colour", description="Where the brush colour comes from",
+        items=[('FIXED', "Fixed", "One colour"),
+               ('RENDER', "From Render", "The render's colour at the line's skeleton"),
+               ('RAMP', "Ramp", "From Low to High colour with the feature strength")],
+        default='FIXED')
+    color: FloatVectorProperty(name="Colour", description="Line colour (as displayed)",
+                               subtype='COLOR_GAMMA', size=3, min=0.0, max=1.0,
+                               default=(0.0, 0.0, 0.0))
+    ramp_low: FloatVectorProperty(name="Low", description="Colour of weak lines",
+                                  subtype='COLOR_GAMMA', size=3, min=0.0, max=1.0,
+                                  default=(0.6, 0.6, 0.6))
+    ramp_high: FloatVectorProperty(name="High", description="Colour of strong lines",
+                                   subtype='COLOR_GAMMA', size=3, min=0.0, max=1.0,
+                                   default=(0.0, 0.0, 0.0))
+    opacity: FloatProperty(name="Opacity", description="Opacity of the whole layer",
+                           default=1.0, min=0.0, max=1.0, subtype='FACTOR')
+    paper: FloatProperty(
+        name="Paper", description="Paper grain: coherent noise multiplying the lines, fixed "
+        "to the surface (not the screen)", default=0.0, min=0.0, max=1.0, subtype='FACTOR')
+    interruptions: FloatProperty(
+        name="Interruptions", description="Broken lines: coherent noise on the brush weight at "
+        "the line's skeleton, fixed to the surface", default=0.0, min=0.0, max=1.0,
+        subtype='FACTOR')
+    noise_scale: FloatProperty(
+        name="Noise Scale", description="Size of the noise features in world units (pixels "
+        "without depth)", default=0.5, min=1e-4, soft_max=10.0)
+    seed: IntProperty(name="Seed", description="Noise seed (same seed, same noise on every "
+                      "machine)", default=0, min=0)
+
+    def to_spec(self):
+        from ..core.line_layers import LayerSpec
+        return LayerSpec(
+            name=self.name, kind=self.kind, enabled=bool(self.enabled),
+            iterations=int(self.iterations), samples=int(self.samples), mode=self.mode,
+            footprint=self.footprint, size=float(self.size), ink_width=float(self.ink_width),
+            pencil_sigma=float(self.pencil_sigma), height_scale=float(self.height_scale),
+            threshold=float(self.threshold), scale_with_height=bool(self.scale_with_height),
+            color_source=self.color_source, color=tuple(self.color),
+            ramp_low=tuple(self.ramp_low), ramp_high=tuple(self.ramp_high),
+            opacity=float(self.opacity), paper=float(self.paper),
+            interruptions=float(self.interruptions), noise_scale=float(self.noise_scale),
+            seed=int(self.seed))
+
+    def from_spec(self, spec):
+        for key in ("name", "kind", "enabled", "iterations", "samples", "mode", "size",
+                    "ink_width", "pencil_sigma", "threshold", "scale_with_height",
+                    "color_source", "color", "ramp_low", "ramp_high", "opacity", "paper",
+                    "interruptions", "noise_scale", "seed"):
+            setattr(self, key, getattr(spec, key))
+        self.height_scale = spec.height_scale      # after kind, whose update resets it
+        if spec.footprint in ("disk", "square", "IMAGE"):
+            self.footprint = spec.footprint
 
 
 class ExpressiveSettings(bpy.types.PropertyGroup):
@@ -138,9 +265,37 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
                     "singularities) as named EXR layers beside the passes",
         default=True,
     )
+    # -- lines (thesis ch. 7-8) ---------------------------------------------
+    line_layers: CollectionProperty(type=ExpressiveLineLayer, name="Line Layers",
+                                    description="Line layers, drawn in order (first at the bottom)")
+    line_layer_index: IntProperty(name="Active Line Layer", default=0, min=0)
+    lines_on_render: BoolProperty(
+        name="Lines on Render",
+        description="While rendering an animation (Ctrl+F12, or blender -b -a), draw the line "
+                    "layers on every frame Blender writes and save lines.<frame>.png (and one "
+                    "image per layer) into the output folder. Needs the Normal and Z passes "
+                    "and OpenEXR MultiLayer output",
+        default=False,
+    )
+    lines_background: EnumProperty(
+        name="Background", description="What the line layers are drawn over",
+        items=[('RENDER', "Render", "The rendered frame, as displayed (scene colour management)"),
+               ('PAPER', "Paper", "A plain paper colour: lines only"),
+               ('TRANSPARENT', "Transparent", "Nothing: lines with alpha, for compositing")],
+        default='RENDER',
+    )
+    paper_color: FloatVectorProperty(name="Paper Colour", description="Background colour for Paper",
+                                     subtype='COLOR_GAMMA', size=3, min=0.0, max=1.0,
+                                     default=(1.0, 1.0, 1.0))
+    lines_write_layers: BoolProperty(
+        name="Layer Images",
+        description="Also write each line layer alone (lines_<layer>.<frame>.png, transparent), "
+                    "for the compositor",
+        default=True,
+    )
 
 
-CLASSES = (ExpressiveSettings,)
+CLASSES = (ExpressiveLineLayer, ExpressiveSettings)
 
 
 def register():

@@ -1,0 +1,180 @@
+"""The lines stage: implicit-brush line layers on a rendered frame (thesis ch. 7-8).
+
+From one frame's passes (normal, depth, beauty; the descriptor when a layer
+needs it) every enabled line layer of ``scene.expressive.line_layers`` is
+drawn (:mod:`core.line_layers`) and composed over the render (converted to
+display colours by the scene's colour management), over paper or over
+transparency. Written per frame into the Expressive output folder:
+
+``lines.<frame>.png``              the composited frame (RGBA, 8 bit)
+``lines_<layer>.<frame>.png``      each layer alone, straight alpha (optional),
+                                   for the user's compositor
+                                   (:func:`add_to_compositor`)
+
+Every file is written atomically and the composite last, so a frame whose
+``lines.<frame>.png`` exists is complete; existing frames are kept unless
+Overwrite is on. The output depends on that frame only (no state carried
+between frames), so a range split over processes gives the same bytes.
+
+Used by the Render Lines operator (F12-like, current frame or range, with
+progress and Esc), by ``render_write`` during Blender's own renders
+(:mod:`render_hooks`: Ctrl+F12, ``blender -b -a``) and by the ``lines`` command
+line. :class:`LinesSettings` holds plain values read from the scene once, so
+the drawing itself never touches bpy (safe on Blender's render thread).
+"""
+
+import os
+import re
+
+import numpy as np
+
+from ..core import camera as core_camera
+from ..core import line_layers
+from ..core.line_layers import FrameInputs, LayerSpec
+from . import colour, compat, descriptor_frames, exr, images
+
+COMPOSITE_PREFIX = "lines"
+
+
+class LinesSettings:
+    """Everything the stage reads from a scene, as plain data."""
+
+    def __init__(self, specs, *, background="RENDER", paper_color=(1.0, 1.0, 1.0),
+                 write_layers=True, view=None, descriptor=None, footprint_paths=None):
+        self.specs = list(specs)
+        self.background = background
+        self.paper_color = tuple(float(c) for c in paper_color)
+        self.write_layers = bool(write_layers)
+        self.view = dict(view or {"display": "sRGB", "view": "Standard", "look": "None",
+                                  "exposure": 0.0, "gamma": 1.0})
+        self.descriptor = descriptor or descriptor_frames.DescriptorSettings(backend='NUMPY')
+        self.footprint_paths = dict(footprint_paths or {})
+        if background not in line_layers.BACKGROUNDS:
+            raise ValueError("background must be one of %s; got %r"
+                             % (", ".join(line_layers.BACKGROUNDS), background))
+
+    @classmethod
+    def from_scene(cls, scene):
+        st = scene.expressive
+        specs, paths = [], {}
+        for i, item in enumerate(st.line_layers):
+            spec = item.to_spec()
+            spec.validate("line layer %d (%s)" % (i + 1, item.name))
+            specs.append(spec)
+            if spec.footprint == "IMAGE":
+                paths[spec.name] = _image_path(item.footprint_image, item.name)
+        desc = descriptor_frames.DescriptorSettings.from_scene(scene)
+        desc.backend = 'NUMPY'
+        return cls(specs, background=st.lines_background, paper_color=tuple(st.paper_color),
+                   write_layers=st.lines_write_layers, view=colour.view_settings(scene),
+                   descriptor=desc, footprint_paths=paths)
+
+    @property
+    def enabled(self):
+        return [s for s in self.specs if s.enabled]
+
+
+def _image_path(img, layer):
+    import bpy
+    if img is None:
+        raise ValueError("line layer %r uses an image footprint but no image is set" % layer)
+    path = bpy.path.abspath(img.filepath, library=img.library) if img.filepath else ""
+    if not path or not os.path.isfile(path):
+        raise ValueError("line layer %r: footprint image %r has no file on disk (save it first)"
+                         % (layer, img.name))
+    return path
+
+
+def load_footprint(path):
+    """A greyscale footprint (h, w) in [0, 1] from an image file: its alpha
+    when it has one that is not constant, else its luminance."""
+    oiio = compat.import_oiio()
+    buf = oiio.ImageBuf(path)
+    if buf.has_error:
+        raise ValueError("cannot read footprint image %r: %s" % (path, buf.geterror()))
+    a = np.asarray(buf.get_pixels(oiio.FLOAT), np.float32)
+    if a.ndim == 2:
+        a = a[:, :, None]
+    if a.shape[2] in (2, 4) and np.ptp(a[..., -1]) > 0:
+        return np.clip(a[..., -1], 0, 1)
+    return np.clip(a[..., :3].mean(axis=2) if a.shape[2] >= 3 else a[..., 0], 0, 1)
+
+
+def frame_inputs(p, settings, warnings=None):
+    """:class:`core.line_layers.FrameInputs` of a :class:`passes.Passes`."""
+    display = colour.to_display(p.beauty[..., :3], settings.view, warnings)
+    cam = p.camera
+    try:
+        anchor = core_camera.unproject(p.depth, cam.projection, cam.projection_matrix,
+                                       cam.matrix_world, cam.full_size, cam.region)
+    except ValueError:
+        anchor = None
+    return FrameInputs(normal=p.normal, depth=p.depth, luminance=display, color=display,
+                       descriptor=lambda: descriptor_frames.compute(p, settings.descriptor,
+                                                                    backend='NUMPY'),
+                       anchor=anchor)
+
+
+def draw(inputs, settings, progress=None):
+    """``(composite RGBA, [(spec, layer RGBA premultiplied)])`` for one frame."""
+    specs = settings.enabled
+    layers = []
+    for i, s in enumerate(specs):
+        if progress is not None:
+            progress(i, len(specs), s.name)
+        img = None
+        if s.footprint == "IMAGE":
+            img = load_footprint(settings.footprint_paths[s.name])
+        layers.append((s, line_layers.render_layer(s, inputs, footprint_image=img)))
+    comp = line_layers.compose([l for _, l in layers], settings.background,
+                               color=inputs.color, paper_color=settings.paper_color)
+    return comp, layers
+
+
+def layer_file_names(specs):
+    """Unique file-safe stems ``lines_<name>`` for the layers, in order."""
+    seen, out = set(), []
+    for s in specs:
+        base = re.sub(r"[^A-Za-z0-9_-]+", "_", s.name).strip("_") or "layer"
+        stem, n = "lines_" + base, 2
+        while stem in seen:
+            stem, n = "lines_%s_%d" % (base, n), n + 1
+        seen.add(stem)
+        out.append(stem)
+    return out
+
+
+def frame_file(folder, frame, stem=COMPOSITE_PREFIX, ext=".png"):
+    return os.path.join(folder, "%s.%04d%s" % (stem, int(frame), ext))
+
+
+def is_done(folder, frame):
+    return os.path.exists(frame_file(folder, frame))
+
+
+def write_frame(folder, frame, comp, layers, settings):
+    """Write the layer images, then the composite (atomic files). Returns the paths."""
+    paths = []
+    if settings.write_layers:
+        for stem, (_, rgba) in zip(layer_file_names([s for s, _ in layers]), layers):
+            a = rgba[..., 3:4]
+            straight = np.where(a > 1e-6, rgba[..., :3] / np.maximum(a, 1e-6), 0)
+            paths.append(images.write_png(frame_file(folder, frame, stem),
+                                          np.concatenate((straight, a), axis=2)))
+    paths.append(images.write_png(frame_file(folder, frame), comp))
+    return paths
+
+
+def lines_for_passes(p, settings, folder, *, overwrite=False, progress=None):
+    """Draw and write the lines of one frame's passes. Returns ``(paths, warnings)``;
+    ``paths`` is empty when the frame exists and ``overwrite`` is off."""
+    if not settings.enabled:
+        raise ValueError("no line layer is enabled: add one in Render Properties > Expressive > Lines")
+    if is_done(folder, p.frame) and not overwrite:
+        return [], []
+    warnings = list(p.warnings)
+    if not p.coverage.any():
+        warnings.append("frame %d shows no surface: its lines are empty" % p.frame)
+    inputs = frame_inputs(p, settings, warnings)
+    comp, layers = draw(inputs, settings, progress)
+    return write_frame(folder, p.frame, comp, layers, settings), warnings

@@ -1,0 +1,270 @@
+"""Operators of the line layers: the list, Render Lines, and the compositor link."""
+
+import bpy
+from bpy.props import EnumProperty
+
+from ..blender import export, images, lines_compositor, lines_stage, passes
+from .properties import LINE_KINDS
+
+#: The Blender image that shows the last frame Render Lines drew.
+RESULT_IMAGE = "Expressive Lines"
+
+#: Starting points of a new layer, by line type (colour, weight mode, size).
+_NEW_LAYER = {
+    'contour': dict(mode='ink', size=3.0, color=(0.0, 0.0, 0.0)),
+    'surface_edge': dict(mode='ink', size=2.0, color=(0.1, 0.1, 0.1)),
+    'luminance_edge': dict(mode='pencil', size=2.0, color=(0.05, 0.05, 0.05)),
+    'ridge': dict(mode='pencil', size=3.0, color=(0.35, 0.15, 0.05)),
+    'valley': dict(mode='pencil', size=3.0, color=(0.05, 0.1, 0.35)),
+    'inflection': dict(mode='airbrush', size=3.0, color=(0.2, 0.2, 0.2)),
+}
+
+
+def _layers(context):
+    return context.scene.expressive.line_layers
+
+
+class EXPRESSIVE_OT_line_layer_add(bpy.types.Operator):
+    """Add a line layer of the chosen type above the active one"""
+    bl_idname = "expressive.line_layer_add"
+    bl_label = "Add Line Layer"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    kind: EnumProperty(name="Type", items=LINE_KINDS, default='contour',
+                       description="Which lines the new layer draws")
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def execute(self, context):
+        st = context.scene.expressive
+        layer = st.line_layers.add()
+        layer.kind = self.kind
+        label = dict((k, n) for k, n, _ in LINE_KINDS)[self.kind]
+        names = {l.name for l in st.line_layers}
+        name, n = label, 2
+        while name in names:
+            name, n = "%s %d" % (label, n), n + 1
+        layer.name = name
+        for key, value in _NEW_LAYER[self.kind].items():
+            setattr(layer, key, value)
+        st.line_layer_index = len(st.line_layers) - 1
+        return {'FINISHED'}
+
+
+class EXPRESSIVE_OT_line_layer_remove(bpy.types.Operator):
+    """Remove the active line layer"""
+    bl_idname = "expressive.line_layer_remove"
+    bl_label = "Remove Line Layer"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and len(context.scene.expressive.line_layers) > 0
+
+    def execute(self, context):
+        st = context.scene.expressive
+        i = min(st.line_layer_index, len(st.line_layers) - 1)
+        st.line_layers.remove(i)
+        st.line_layer_index = max(0, min(i, len(st.line_layers) - 1))
+        return {'FINISHED'}
+
+
+class EXPRESSIVE_OT_line_layer_move(bpy.types.Operator):
+    """Move the active line layer up (drawn later, on top) or down"""
+    bl_idname = "expressive.line_layer_move"
+    bl_label = "Move Line Layer"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    direction: EnumProperty(items=[('UP', "Up", "Toward the top of the list (drawn first)"),
+                                   ('DOWN', "Down", "Toward the bottom of the list (drawn last)")],
+                            name="Direction", description="Where to move the layer")
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and len(context.scene.expressive.line_layers) > 1
+
+    def execute(self, context):
+        st = context.scene.expressive
+        i = st.line_layer_index
+        j = i - 1 if self.direction == 'UP' else i + 1
+        if not (0 <= i < len(st.line_layers) and 0 <= j < len(st.line_layers)):
+            return {'CANCELLED'}
+        st.line_layers.move(i, j)
+        st.line_layer_index = j
+        return {'FINISHED'}
+
+
+class EXPRESSIVE_OT_render_lines(bpy.types.Operator):
+    """Render the current frame or the frame range and draw the line layers over it. Each frame
+    is written as lines.<frame>.png (and one image per layer) into the output folder; Esc stops
+    after the current frame and keeps the finished ones"""
+    bl_idname = "expressive.render_lines"
+    bl_label = "Render Lines"
+    bl_options = {'REGISTER'}
+
+    _timer = None
+
+    @classmethod
+    def poll(cls, context):
+        scene = context.scene
+        if scene is None or scene.camera is None:
+            cls.poll_message_set("The scene needs an active camera")
+            return False
+        if not any(l.enabled for l in scene.expressive.line_layers):
+            cls.poll_message_set("Add a line layer first")
+            return False
+        return True
+
+    def _prepare(self, context):
+        scene = context.scene
+        st = scene.expressive
+        self._engine = None if st.engine == 'SCENE' else st.engine
+        self._samples = st.samples or None
+        passes.check_scene(scene, self._engine)
+        self._settings = lines_stage.LinesSettings.from_scene(scene)
+        if not self._settings.enabled:
+            raise ValueError("no line layer is enabled")
+        self._folder = export.resolve_folder(st.output_dir)
+        export.check_writable(self._folder)
+        self._scene = scene
+        self._frames = export.frame_list(scene, st.frames)
+        self._overwrite = st.overwrite
+        self._frame0 = scene.frame_current
+        self._i, self._written, self._skipped, self._warnings = 0, 0, 0, []
+
+    def _step(self, context):
+        frame = self._frames[self._i]
+        if lines_stage.is_done(self._folder, frame) and not self._overwrite:
+            self._skipped += 1
+        else:
+            self._scene.frame_set(frame)
+            p = passes.render_passes(self._scene, frame, engine=self._engine,
+                                     samples=self._samples)
+            inputs = lines_stage.frame_inputs(p, self._settings, self._warnings)
+            comp, layers = lines_stage.draw(inputs, self._settings)
+            lines_stage.write_frame(self._folder, frame, comp, layers, self._settings)
+            images.set_image(RESULT_IMAGE, comp, float_buffer=False, non_color=False)
+            self._warnings += [w for w in p.warnings if w not in self._warnings]
+            self._written += 1
+        self._i += 1
+        context.window_manager.progress_update(self._i)
+        return self._i < len(self._frames)
+
+    def _finish(self, context, cancelled=False):
+        context.window_manager.progress_end()
+        if self._scene.frame_current != self._frame0:
+            self._scene.frame_set(self._frame0)
+        for msg in self._warnings:
+            self.report({'WARNING'}, msg)
+        msg = "Drew the lines of %d frame(s) into %s" % (self._written, self._folder)
+        if self._skipped:
+            msg += "; kept %d finished frame(s) (enable Overwrite to redo them)" % self._skipped
+        if cancelled:
+            msg = "Cancelled after %d of %d frame(s); finished frames kept. " % (
+                self._i, len(self._frames)) + msg
+        self.report({'WARNING'} if cancelled else {'INFO'}, msg)
+        _show_result(context)
+
+    def _fail(self, context, exc):
+        self._stop_timer(context)
+        context.window_manager.progress_end()
+        self.report({'ERROR'}, "Frame %d: %s" % (self._frames[self._i], exc))
+        return {'CANCELLED'}
+
+    def execute(self, context):
+        try:
+            self._prepare(context)
+        except (ValueError, OSError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        context.window_manager.progress_begin(0, len(self._frames))
+        try:
+            while self._step(context):
+                pass
+        except (ValueError, OSError, RuntimeError) as exc:
+            return self._fail(context, exc)
+        self._finish(context)
+        return {'FINISHED'}
+
+    def invoke(self, context, event):
+        if context.window is None:
+            return self.execute(context)
+        try:
+            self._prepare(context)
+        except (ValueError, OSError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        wm = context.window_manager
+        wm.progress_begin(0, len(self._frames))
+        self._timer = wm.event_timer_add(0.05, window=context.window)
+        wm.modal_handler_add(self)
+        return {'RUNNING_MODAL'}
+
+    def modal(self, context, event):
+        if event.type == 'ESC':
+            self._stop_timer(context)
+            self._finish(context, cancelled=True)
+            return {'CANCELLED'}
+        if event.type != 'TIMER':
+            return {'PASS_THROUGH'}
+        try:
+            more = self._step(context)
+        except (ValueError, OSError, RuntimeError) as exc:
+            return self._fail(context, exc)
+        if more:
+            return {'RUNNING_MODAL'}
+        self._stop_timer(context)
+        self._finish(context)
+        return {'FINISHED'}
+
+    def _stop_timer(self, context):
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            self._timer = None
+
+
+def _show_result(context):
+    """Show the drawn frame in an Image editor, if one is open."""
+    img = images.find_own_image(RESULT_IMAGE)
+    screen = getattr(context, "screen", None)
+    if img is None or screen is None:
+        return
+    for area in screen.areas:
+        if area.type == 'IMAGE_EDITOR':
+            area.spaces.active.image = img
+            break
+
+
+class EXPRESSIVE_OT_lines_to_compositor(bpy.types.Operator):
+    """Add the line layers' image sequences to the scene's compositor, each laid over the render
+    by an 'Expressive Lines Over' node group. Existing nodes and links are kept"""
+    bl_idname = "expressive.lines_to_compositor"
+    bl_label = "Add Lines to Compositor"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        if context.scene is None or not len(context.scene.expressive.line_layers):
+            cls.poll_message_set("Add a line layer first")
+            return False
+        return True
+
+    def execute(self, context):
+        try:
+            nodes = lines_compositor.add_to_compositor(context.scene)
+        except (ValueError, OSError, RuntimeError) as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        self.report({'INFO'}, "Added %d line layer node(s) to the compositor; connect the last "
+                    "'Expressive Lines Over' output where you want the lines" % len(nodes))
+        return {'FINISHED'}
+
+
+CLASSES = (EXPRESSIVE_OT_line_layer_add, EXPRESSIVE_OT_line_layer_remove,
+           EXPRESSIVE_OT_line_layer_move, EXPRESSIVE_OT_render_lines,
+           EXPRESSIVE_OT_lines_to_compositor)
+
+
+register, unregister = bpy.utils.register_classes_factory(CLASSES)
