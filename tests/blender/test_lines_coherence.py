@@ -1,0 +1,319 @@
+"""Temporal coherence of the lines on the turntable, beside Freestyle.
+
+Frame t's line image is warped onto frame t+1 with Blender's Vector pass
+(Cycles, motion blur off; convention in ``tests/lines_flow.py``, checked here
+on a translating cube) and compared with frame t+1's own line image:
+
+* residual = sum |warp(L_t) - L_t+1| / sum (warp(L_t) + L_t+1), on line alpha:
+  0 for identical images, 1 for lines that do not overlap (1 - Dice overlap
+  for binary lines). It depends on line width: a 1-pixel slip costs more,
+  relative to the line, the thinner the line.
+* chamfer = symmetric mean distance in pixels between the line pixels
+  (alpha > 0.5) of the two images: about width-independent.
+
+Both are printed for the whole frame and for the moving region (Suzanne and
+its outline: pixels whose Vector pass moves, dilated by 3 pixels; the static
+pedestal, whose lines are coherent for any method, dilutes the whole-frame
+numbers). Baselines: no warp (L_t against L_t+1) and an unrelated image (L_t
+mirrored left-right). Run with ``pytest -s`` to see the table.
+
+Lines here: our occluding contours (ink) and apparent ridges (pencil), from
+the frame's depth and normal passes through the core API; Freestyle's default
+line set (silhouettes, borders, creases; 3-pixel black lines) rendered as its
+own pass in the same render.
+"""
+
+import os
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import lines_flow as lf  # noqa: E402
+from bpy_scenes import add_camera, reset  # noqa: E402
+from demo_blend import build_demos as bd  # noqa: E402
+from expressive_addon.blender import compat, exr, passes  # noqa: E402
+
+SIZE = (320, 240)
+FRAMES = (1, 2, 3)   # two consecutive pairs: 1 -> 2 and 2 -> 3
+SAMPLES = 4
+
+
+def freestyle_available():
+    return bool(getattr(bpy.app.build_options, "freestyle", False))
+
+
+def ensure_line_styles(view_layer):
+    """Give every Freestyle line set a line style: the default line set of a
+    factory-settings scene has none (4.5 then raises in the stroke shaders,
+    5.2 renders "strokes set empty"), so Freestyle would draw nothing."""
+    for ls in view_layer.freestyle_settings.linesets:
+        if ls.linestyle is None:
+            ls.linestyle = bpy.data.linestyles.new("LineStyle")
+    if not len(view_layer.freestyle_settings.linesets):
+        view_layer.freestyle_settings.linesets.new("LineSet").linestyle = \
+            bpy.data.linestyles.new("LineStyle")
+
+
+def render_frame(scene, frame, folder, *, freestyle=False, size=SIZE, samples=SAMPLES):
+    """Render ``frame`` of ``scene`` from a temporary copy with Cycles into one
+    multilayer EXR (Combined, Normal, Depth, Vector, and Freestyle as its own
+    pass when asked). Returns (Passes, vector (H, W, 4), freestyle alpha or None)."""
+    scene.frame_set(frame)
+    tmp = scene.copy()
+    tmp.name = "~lines_coherence"
+    try:
+        r = tmp.render
+        r.engine = compat.CYCLES
+        r.resolution_x, r.resolution_y = size
+        r.resolution_percentage = 100
+        r.use_motion_blur = False          # Cycles writes no Vector pass with motion blur
+        r.use_compositing = False
+        r.use_sequencer = False
+        r.use_file_extension = True
+        compat.set_multilayer_exr(r.image_settings)
+        tmp.cycles.samples = samples
+        tmp.cycles.use_adaptive_sampling = False
+        tmp.cycles.use_denoising = False
+        tmp.frame_current = frame
+        vl = tmp.view_layers[0]
+        for other in tmp.view_layers:
+            other.use = other == vl
+        vl.use_pass_combined = vl.use_pass_normal = vl.use_pass_z = True
+        vl.use_pass_vector = True
+        r.use_freestyle = bool(freestyle)
+        if freestyle:
+            vl.freestyle_settings.as_render_pass = True
+            ensure_line_styles(vl)
+        r.filepath = os.path.join(str(folder), "frame_%04d.exr" % frame)
+        bpy.ops.render.render(write_still=True, scene=tmp.name, layer=vl.name)
+        channels, _ = exr.read_channels(r.filepath)
+        p = passes.from_render_file(r.filepath, tmp, frame)
+        key = vl.name + ".Vector."
+        if key + "X" not in channels:
+            raise RuntimeError("no Vector pass in the render (channels: %s)" % sorted(channels))
+        vector = np.stack([channels[key + c] for c in "XYZW"], axis=2)
+        fs = channels.get(vl.name + ".Freestyle.A") if freestyle else None
+        if freestyle and fs is None:
+            raise RuntimeError("Freestyle was on but the render has no Freestyle pass "
+                               "(channels: %s)" % sorted(channels))
+    finally:
+        bpy.data.scenes.remove(tmp)
+    return p, vector, fs
+
+
+@pytest.fixture(scope="module")
+def turntable(tmp_path_factory):
+    """Frames 1-3 of the turntable demo at 320x240: passes, vectors, Freestyle alpha."""
+    folder = tmp_path_factory.mktemp("turntable")
+    scene = reset()
+    bd.build_turntable(scene)
+    out = {}
+    for f in FRAMES:
+        p, vec, fs = render_frame(scene, f, folder, freestyle=freestyle_available())
+        out[f] = {"passes": p, "vector": vec, "freestyle": fs}
+    return out
+
+
+def pairs():
+    return list(zip(FRAMES[:-1], FRAMES[1:]))
+
+
+# --------------------------------------------------------------------------
+# the helpers themselves (no render)
+
+
+def test_backward_warp_is_exact_on_translations():
+    rng = np.random.default_rng(0)
+    img = rng.random((40, 50)).astype(np.float32)
+    # Integer shift: out[r, c] = img[r + 2, c - 3], exact inside.
+    out = lf.backward_warp(img, -3.0, 2.0)
+    assert np.array_equal(out[:-2, 3:], img[2:, :-3])
+    # Sub-pixel shift of a linear ramp: bilinear interpolation is exact on it.
+    rows, cols = np.mgrid[0:40, 0:50].astype(np.float32)
+    ramp = 0.3 * rows + 0.7 * cols
+    out = lf.backward_warp(ramp, 0.25, -0.5)
+    assert np.allclose(out[1:, :-1], (0.3 * (rows - 0.5) + 0.7 * (cols + 0.25))[1:, :-1], atol=1e-5)
+    # Zero vectors leave the image as it is (channels too).
+    rgba = rng.random((8, 9, 4)).astype(np.float32)
+    assert np.array_equal(lf.warp_previous(rgba, np.zeros((8, 9, 4))), rgba)
+
+
+def test_vector_convention_on_a_synthetic_move():
+    """A square that moves 3 pixels right and 2 up from t to t+1 has, in
+    frame t+1's Vector pass, X = -3 and Y = -2 (pos(t) - pos(t+1), y up):
+    warping frame t with it gives frame t+1 exactly, except where the square
+    uncovered the background (zero vectors there keep frame t's content: a
+    disocclusion, which no backward warp can fill)."""
+    prev = np.zeros((30, 30), np.float32)
+    prev[10:16, 8:14] = 1
+    nxt = np.zeros_like(prev)
+    nxt[8:14, 11:17] = 1
+    vec = np.zeros((30, 30, 4), np.float32)
+    vec[nxt > 0] = (-3, -2, 0, 0)
+    w = lf.warp_previous(prev, vec)
+    uncovered = (prev > 0) & (nxt == 0)
+    assert np.array_equal(w[~uncovered], nxt[~uncovered])
+    assert (w[uncovered] == 1).all()
+    # The opposite sign would read the wrong place.
+    assert not np.array_equal(lf.warp_previous(prev, -vec)[nxt > 0], nxt[nxt > 0])
+
+
+def test_residual_and_chamfer():
+    a = np.zeros((20, 20), np.float32)
+    a[:, 5] = 1
+    b = np.roll(a, 1, axis=1)
+    assert lf.residual(a, a) == 0 and lf.residual(a, b) == 1
+    assert lf.residual(a, 0.5 * a) == pytest.approx(0.5 / 1.5)
+    assert lf.chamfer(a, a) == 0 and lf.chamfer(a, b) == pytest.approx(1.0)
+    wide = a + np.roll(a, 1, axis=1)
+    assert lf.chamfer(wide, np.roll(wide, 1, axis=1)) == pytest.approx(0.5)
+    with pytest.raises(ValueError):
+        lf.residual(np.zeros((3, 3)), np.zeros((3, 3)))
+
+
+# --------------------------------------------------------------------------
+# the Vector pass, measured
+
+
+@pytest.mark.render
+def test_vector_pass_convention(tmp_path):
+    """A cube moving 0.3 then 0.6 units right (and 0.15, 0.3 up) per frame
+    under an orthographic camera (64 px over 3 units): frame 2's Vector pass
+    reads X, Y = pos(1) - pos(2) and Z, W = pos(2) - pos(3), in pixels, y up."""
+    scene = reset()
+    add_camera(scene, 'ORTHO', location=(0, 0, 5), ortho_scale=3.0)
+    bpy.ops.mesh.primitive_cube_add(size=0.8)
+    cube = bpy.context.active_object
+    for frame, (x, y) in ((1, (-0.6, -0.3)), (2, (-0.3, -0.15)), (3, (0.3, 0.15))):
+        cube.location = (x, y, 0)
+        cube.keyframe_insert("location", frame=frame)
+    compat.set_keyframe_interpolation(cube, 'LINEAR')
+    p, vec, _ = render_frame(scene, 2, tmp_path, size=(64, 48), samples=1)
+    px = 64 / 3.0
+    inner = p.coverage.copy()
+    for _ in range(2):
+        inner[1:-1, 1:-1] &= inner[:-2, 1:-1] & inner[2:, 1:-1] & inner[1:-1, :-2] & inner[1:-1, 2:]
+    assert inner.sum() > 50
+    got = np.median(vec[inner], axis=0)
+    want = np.array([-0.3, -0.15, -0.6, -0.3]) * px
+    print("\nVector pass on the moving cube (px): got", np.round(got, 3), "expected", np.round(want, 3))
+    assert np.allclose(got, want, atol=0.05), (got, want)
+    assert np.abs(vec[~lf.dilate(p.coverage, 2)]).max() == 0   # background does not move
+
+
+@pytest.mark.render
+def test_vector_warp_predicts_the_next_beauty(turntable):
+    """Warping frame t's beauty by frame t+1's vectors (this convention)
+    predicts frame t+1 better than no warp and than any other sign choice."""
+    for t, t1 in pairs():
+        a = turntable[t]["passes"].beauty[..., :3]
+        b = turntable[t1]["passes"].beauty[..., :3]
+        vec = turntable[t1]["vector"]
+        err = {}
+        for sx in (1, -1):
+            for sy in (1, -1):
+                v = vec.copy()
+                v[..., 0] *= sx
+                v[..., 1] *= sy
+                err[(sx, sy)] = float(np.abs(lf.warp_previous(a, v) - b).mean())
+        none = float(np.abs(a - b).mean())
+        print("\nbeauty %d -> %d: mean |error| no warp %.4f, warped %.4f, other signs %s"
+              % (t, t1, none, err[(1, 1)], {k: round(e, 4) for k, e in err.items() if k != (1, 1)}))
+        assert err[(1, 1)] < 0.85 * none
+        assert err[(1, 1)] < min(e for k, e in err.items() if k != (1, 1))
+
+
+# --------------------------------------------------------------------------
+# line coherence, ours and Freestyle's
+
+
+def _our_images(turntable):
+    """Per frame: our contour alpha and our contour + ridge alpha (the ridge
+    pencil's height scale is the first frame's, kept for the next ones)."""
+    out, scale = {}, None
+    for f in FRAMES:
+        p = turntable[f]["passes"]
+        rgba, parts, scale = lf.our_lines(p.normal, p.depth, ridge_scale=scale)
+        out[f] = {"contour": parts["contour"][..., 3], "contour+ridge": rgba[..., 3]}
+    return out
+
+
+def _measure(images, turntable):
+    """Mean over the frame pairs of residual and chamfer, warped and baselines,
+    on the whole frame and on the moving region."""
+    rows = []
+    for t, t1 in pairs():
+        vec = turntable[t1]["vector"]
+        a, b = images[t], images[t1]
+        w = lf.warp_previous(a, vec)
+        m = lf.moving_region(vec)
+        rows.append([lf.residual(w, b), lf.residual(a, b), lf.residual(a[:, ::-1], b),
+                     lf.chamfer(w, b), lf.chamfer(a, b),
+                     lf.residual(w * m, b * m), lf.chamfer(w * m, b * m)])
+    r = np.mean(rows, axis=0)
+    keys = ("residual", "residual_nowarp", "residual_unrelated", "chamfer", "chamfer_nowarp",
+            "residual_moving", "chamfer_moving")
+    return dict(zip(keys, r.tolist())), float(np.mean([images[f].mean() for f in FRAMES]))
+
+
+HEADER = ("%-22s %6s | %8s %8s %9s | %8s %8s | %8s %8s"
+          % ("lines", "cover", "resid", "no warp", "unrelated", "chamfer", "no warp",
+             "resid mv", "chamf mv"))
+
+
+def _row(name, m, cover):
+    return ("%-22s %6.3f | %8.3f %8.3f %9.3f | %7.2fpx %7.2fpx | %8.3f %7.2fpx"
+            % (name, cover, m["residual"], m["residual_nowarp"], m["residual_unrelated"],
+               m["chamfer"], m["chamfer_nowarp"], m["residual_moving"], m["chamfer_moving"]))
+
+
+@pytest.mark.render
+def test_our_lines_are_coherent(turntable):
+    ours = _our_images(turntable)
+    print("\nturntable frames %s at %dx%d, Cycles %d samples; mean over the pairs"
+          % (FRAMES, SIZE[0], SIZE[1], SAMPLES))
+    print(HEADER)
+    for kind in ("contour", "contour+ridge"):
+        imgs = {f: ours[f][kind] for f in FRAMES}
+        m, cover = _measure(imgs, turntable)
+        print(_row("ours " + kind, m, cover))
+        assert 0.01 < cover < 0.3, "the line image is empty or floods the frame"
+        # Lines follow the surface: warping explains much of the change.
+        assert m["residual"] < 0.85 * m["residual_nowarp"], m
+        assert m["residual"] < 0.75 * m["residual_unrelated"], m
+        assert m["chamfer"] < 0.7 * m["chamfer_nowarp"], m
+        assert m["chamfer"] < 1.0, m   # less than a pixel of slip on average
+
+
+@pytest.mark.render
+def test_coherence_beside_freestyle(turntable):
+    if not freestyle_available():
+        pytest.skip("Freestyle is not built into this bpy module "
+                    "(bpy.app.build_options.freestyle is False): no Freestyle comparison")
+    fs = {f: turntable[f]["freestyle"] for f in FRAMES}
+    for f in FRAMES:
+        assert fs[f] is not None and fs[f].max() > 0.5 and 0.01 < fs[f].mean() < 0.3, \
+            "Freestyle rendered no lines on frame %d" % f
+    ours = _our_images(turntable)
+    m_fs, c_fs = _measure(fs, turntable)
+    m_ours, c_ours = _measure({f: ours[f]["contour"] for f in FRAMES}, turntable)
+    m_both, c_both = _measure({f: ours[f]["contour+ridge"] for f in FRAMES}, turntable)
+    print("\ncoherence on turntable frames %s at %dx%d (Blender %s); mean over the pairs"
+          % (FRAMES, SIZE[0], SIZE[1], bpy.app.version_string))
+    print(HEADER)
+    print(_row("ours contour", m_ours, c_ours))
+    print(_row("ours contour+ridge", m_both, c_both))
+    print(_row("Freestyle (default)", m_fs, c_fs))
+    print("ours contour / Freestyle: residual %.2f, chamfer %.2f (moving region: %.2f, %.2f)"
+          % (m_ours["residual"] / m_fs["residual"], m_ours["chamfer"] / m_fs["chamfer"],
+             m_ours["residual_moving"] / m_fs["residual_moving"],
+             m_ours["chamfer_moving"] / m_fs["chamfer_moving"]))
+    # Freestyle's lines, drawn along mesh edges, are coherent too.
+    assert m_fs["residual"] < 0.85 * m_fs["residual_nowarp"], m_fs
+    # Measured on 4.5.15 and 5.2.3: the residuals are within a few per cent
+    # of each other and our chamfer is about 0.8 of Freestyle's; the bound
+    # leaves room for sampling noise, not for a regression to dashed lines.
+    assert m_ours["residual"] <= 1.2 * m_fs["residual"], (m_ours, m_fs)
+    assert m_ours["chamfer"] <= 1.2 * m_fs["chamfer"], (m_ours, m_fs)
