@@ -67,7 +67,8 @@ class LayerSpec:
     mode: str = "ink"                # brushes.MODES except 'custom'
     footprint: str = "disk"          # brushes.FOOTPRINTS, or a path handled by the caller
     size: float = 3.0                # footprint size in pixels
-    ink_width: float = 1.0           # ink: pixels within ink_width / 2 of the skeleton
+    ink_width: float = 1.5           # ink: pixels within ink_width / 2 of the skeleton (1.5: no
+                                     # gaps where the skeleton falls between two pixels)
     pencil_sigma: float = 1.0        # pencil: Gaussian width around the skeleton (px)
     height_scale: float = 0.0        # 0: DEFAULT_HEIGHT_SCALE[kind]
     threshold: float = 0.2           # skip profiles below threshold * height_scale

@@ -66,7 +66,8 @@ class ExpressiveLineLayer(bpy.types.PropertyGroup):
                         max=512.0, soft_max=30.0)
     ink_width: FloatProperty(
         name="Ink Width", description="Ink: pixels closer than half this width to the skeleton "
-        "stamp the brush", default=1.0, min=0.01, max=64.0, soft_max=4.0)
+        "stamp the brush (1.5: unbroken lines also where the skeleton falls between two pixels)",
+        default=1.5, min=0.01, max=64.0, soft_max=4.0)
     pencil_sigma: FloatProperty(
         name="Softness", description="Pencil: width (pixels) of the Gaussian fall-off around "
         "the skeleton", default=1.0, min=0.01, max=64.0, soft_max=5.0)
