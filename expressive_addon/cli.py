@@ -109,6 +109,8 @@ def build_parser():
                    help="override the render samples of the engine used")
     r.add_argument("--overwrite", action="store_true",
                    help="render frames whose output file already exists (default: skip them)")
+    from . import lines_cli
+    lines_cli.add_parser(sub, _frames_arg)
     return p
 
 
@@ -129,6 +131,9 @@ def main(argv=None):
         return EXIT_OK if not exc.code else EXIT_BAD_INPUT
     if args.command == "render":
         return _render_command(args)
+    if args.command == "lines":
+        from . import lines_cli
+        return lines_cli.run(args, _out, _err)
     return EXIT_BAD_INPUT  # pragma: no cover (argparse requires a command)
 
 

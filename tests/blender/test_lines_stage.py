@@ -20,7 +20,9 @@ RADIUS = 64 / 3.0              # unit sphere, orthographic scale 3, 64 px wide
 
 def read(path):
     oiio = compat.import_oiio()
-    return np.asarray(oiio.ImageBuf(path).get_pixels(oiio.FLOAT), np.float32)
+    buf = oiio.ImageBuf(str(path))
+    assert not buf.has_error, buf.geterror()
+    return np.asarray(buf.get_pixels(oiio.FLOAT), np.float32)
 
 
 def add_layer(kind, **props):
