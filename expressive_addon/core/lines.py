@@ -27,6 +27,8 @@ outputs): about 115 MB at 1920x1080.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,7 +83,7 @@ class Profiles:
 
 
 def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
-             iterations=0, eps=0.01, step=0.25):
+             iterations=0, eps=0.01, step=0.25, workers=None):
     """Height and direction fields (h, theta) of one line type (table 7.1).
 
     kind : one of :data:`KINDS`
@@ -105,6 +107,8 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
         conductance is the descriptor's when given, else ``1 -`` the
         silhouette weight of the depth (background 0), else 1. Ignored for
         ridges and valleys, whose scale is the descriptor's own ``iterations``.
+    workers : int >= 1 or None (all cores, at most 8): threads of the
+        diffusion; the result does not depend on it, bit for bit.
 
     Returns h (H, W) float32 >= 0 for gradient kinds, theta (H, W, 2) float32
     unit (x right, y up), zero where h has no direction or on background.
@@ -118,17 +122,17 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
         valid = np.asarray(descriptor.valid, bool)
         if kind == "ridge":
             h = np.where(valid, descriptor.k1, 0).astype(_F32)
-            theta = _unit(np.asarray(descriptor.dir1, _F32) * valid[..., None])
-            return h, theta
+            d1 = np.asarray(descriptor.dir1, _F32)
+            return h, _unit_planes(d1[..., 0], d1[..., 1], valid)
         if kind == "valley":
             h = np.where(valid, -np.asarray(descriptor.k2, _F32), 0).astype(_F32)
-            theta = _unit(np.asarray(descriptor.dir2, _F32) * valid[..., None])
-            return h, theta
+            d2 = np.asarray(descriptor.dir2, _F32)
+            return h, _unit_planes(d2[..., 0], d2[..., 1], valid)
         H_ = np.where(valid, descriptor.mean, 0).astype(_F32)
         g = _sobel_xy(H_)
         g *= valid
         cond = np.asarray(descriptor.conductance, _F32)
-        return _finish(g, cond, iterations, step, valid)
+        return _finish(g, cond, iterations, step, valid, workers)
 
     if kind == "contour":
         if depth is None:
@@ -142,7 +146,7 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
             far = 1.0
         d = np.where(valid, d, far).astype(_F32)
         g = _sobel_xy(d)
-        return _finish(g, None, iterations, step, None)
+        return _finish(g, None, iterations, step, None, workers)
 
     if kind == "surface_edge":
         if normal is None:
@@ -163,7 +167,7 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
         cond = None
         if depth is not None and iterations > 0:
             cond = _depth_conductance(d, valid)
-        return _finish(g, cond, iterations, step, valid)
+        return _finish(g, cond, iterations, step, valid, workers)
 
     # luminance_edge
     if luminance is None:
@@ -176,11 +180,11 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
     valid = np.isfinite(lum)
     lum = np.where(valid, lum, 0).astype(_F32)
     g = _sobel_xy(lum)
-    return _finish(g, None, iterations, step, valid)
+    return _finish(g, None, iterations, step, valid, workers)
 
 
 def singularity(theta, *, depth=None, video=False,
-                silhouette_threshold=_desc.DEFAULT_SILHOUETTE_THRESHOLD):
+                silhouette_threshold=_desc.DEFAULT_SILHOUETTE_THRESHOLD, workers=None):
     """Singularity field gamma in [0, 1] (thesis 7.2).
 
     ``gamma_theta(x) = 1 - sum_i |theta(x) . theta_i(x)| / 8`` over the 8
@@ -191,40 +195,88 @@ def singularity(theta, *, depth=None, video=False,
     ``threshold / 2`` to ``threshold`` (so a relative depth step of 4 % is a
     full occlusion), 1 next to background. ``gamma = max(gamma_theta,
     gamma_d)``; only gamma_theta when ``video`` or without ``depth``.
-    theta: (H, W, 2). Returns (H, W) float32.
+    theta: (H, W, 2). workers: threads over bands of rows (None: all cores,
+    at most 8); the result does not depend on it. Returns (H, W) float32.
+
+    Each neighbour pair's |dot product| is computed once and used by both
+    pixels, band by band of rows; the eight terms are still added in the
+    same order for every pixel.
     """
     th = np.asarray(theta, _F32)
     if th.ndim != 3 or th.shape[2] != 2:
         raise ValueError(f"theta must have shape (H, W, 2); got {th.shape}")
-    th = np.where(np.isfinite(th), th, 0).astype(_F32)
     H, W, _ = th.shape
-    p = np.pad(th, ((1, 1), (1, 1), (0, 0)), mode="edge")
-    s = np.zeros((H, W), _F32)
-    for dr in (-1, 0, 1):
-        for dc in (-1, 0, 1):
-            if dr == 0 and dc == 0:
-                continue
-            q = p[1 + dr:1 + dr + H, 1 + dc:1 + dc + W]
-            s += np.abs(th[..., 0] * q[..., 0] + th[..., 1] * q[..., 1])
-    gamma = 1 - s / 8
-    np.clip(gamma, 0, 1, out=gamma)
+    d = None
     if depth is not None and not video:
         d = _as_plane(depth, "depth")
         if d.shape != (H, W):
             raise ValueError(f"depth shape {d.shape} does not match theta {th.shape}")
+    nw = _resolve_workers(workers)
+    # Edge-replicated component planes, non-finite components -> 0.
+    px = np.empty((H + 2, W + 2), _F32)
+    py = np.empty((H + 2, W + 2), _F32)
+    for comp, pp in ((0, px), (1, py)):
+        inner = pp[1:-1, 1:-1]
+        np.copyto(inner, th[..., comp])
+        inner[~np.isfinite(inner)] = 0
+        pp[1:-1, 0] = inner[:, 0]
+        pp[1:-1, -1] = inner[:, -1]
+        pp[0] = pp[1]
+        pp[-1] = pp[-2]
+    gamma = np.empty((H, W), _F32)
+    # Neighbours in the reference order; (dr, dc) forward pairs are stored
+    # at the first pixel, backward ones read them at x - o.
+    order = [(dr, dc) for dr in (-1, 0, 1) for dc in (-1, 0, 1) if dr or dc]
+    forward = ((0, 1), (1, -1), (1, 0), (1, 1))
+
+    def band(rows):
+        r0, r1 = rows
+        n = r1 - r0
+        # local row l = padded row r0 + l, l = 0..n+1
+        X = px[r0:r1 + 2]
+        Y = py[r0:r1 + 2]
+        D = {}
+        for dr, dc in forward:
+            c0, c1 = max(0, -dc), W + 2 - max(0, dc)
+            t = np.zeros((n + 2, W + 2), _F32)
+            a = slice(0, n + 2 - dr), slice(c0, c1)
+            b = slice(dr, n + 2), slice(c0 + dc, c1 + dc)
+            tt = t[a]
+            np.multiply(X[a], X[b], out=tt)
+            tt += Y[a] * Y[b]
+            np.abs(tt, out=tt)
+            D[(dr, dc)] = t
+        s = None
+        for dr, dc in order:
+            if (dr, dc) in D:
+                term = D[(dr, dc)][1:n + 1, 1:W + 1]
+            else:
+                term = D[(-dr, -dc)][1 + dr:n + 1 + dr, 1 + dc:W + 1 + dc]
+            if s is None:
+                s = term.copy()
+            else:
+                s += term
+        s /= 8
+        g = gamma[r0:r1]
+        np.subtract(1, s, out=g)
+        np.clip(g, 0, 1, out=g)
+
+    _run_bands(band, H, W, nw)
+    del px, py
+    if d is not None:
         valid = np.isfinite(d) & (d > 0)
         dd = np.where(valid, d, 1).astype(_F32)
         gd = _desc.silhouette_weight(dd, valid, silhouette_threshold)
         gd[~valid] = 1
         np.maximum(gamma, gd, out=gamma)
-    return gamma.astype(_F32)
+    return gamma
 
 
 # ---------------------------------------------------------------------------
 # profiles (7.2)
 
 
-def extract_profiles(height, direction, singularity=None, samples=4) -> Profiles:
+def extract_profiles(height, direction, singularity=None, samples=4, *, workers=None) -> Profiles:
     """Profiles of the height field ``height`` along ``direction`` (thesis 7.2).
 
     height : (H, W) float, h. Non-finite pixels are invalid and act as
@@ -233,7 +285,9 @@ def extract_profiles(height, direction, singularity=None, samples=4) -> Profiles
         here, zero or non-finite vectors give invalid pixels.
     singularity : (H, W) float >= 0, optional, gamma (see :func:`singularity`);
         default 0.
-    samples : int >= 1, k: 2k+1 samples t_i = i * step, i = -k..k.
+    samples : int >= 2, k: 2k+1 samples t_i = i * step, i = -k..k.
+    workers : int >= 1 or None (all cores, at most 8): threads over bands of
+        rows. The result does not depend on it, bit for bit.
 
     On each pixel x, gamma is sampled at ``c(+-j) = x +- j theta(x)``,
     j = 1..k (bilinear) and accumulated; tau+- is the first j where the sum
@@ -250,6 +304,12 @@ def extract_profiles(height, direction, singularity=None, samples=4) -> Profiles
     quadratic case a = 0), where ``p'' = -2 sqrt(b^2 - 3ac) < 0``; it is the
     skeleton if ``|u| <= k``, else the pixel is invalid (ramps, planes,
     minima). Offsets and curvature are rescaled to pixels by ``step``.
+
+    Work is done on the valid pixels only, band by band of about 32k pixels
+    (cache-sized temporaries); h and gamma are interleaved in one padded
+    plane so that a sample reads both with one set of bilinear weights, and
+    the unit-step h samples are those of the singularity scan (only the
+    pixels whose step shrank are sampled again).
     """
     h = np.asarray(height)
     th = np.asarray(direction)
@@ -261,85 +321,187 @@ def extract_profiles(height, direction, singularity=None, samples=4) -> Profiles
     if th.shape != (H, W, 2):
         raise ValueError(f"direction must have shape {(H, W, 2)}; got {th.shape}")
     k = _desc._check_int(samples, "samples")
-    if k < 1:
-        raise ValueError(f"samples must be >= 1; got {samples!r}")
-    with np.errstate(invalid="ignore", over="ignore"):
-        h = h.astype(_F32)
-        th = th.astype(_F32)
-        n = np.sqrt(th[..., 0] ** 2 + th[..., 1] ** 2)
-        valid = np.isfinite(h) & np.isfinite(n) & (n > 1e-6)
-    ux = np.where(valid, th[..., 0] / np.where(valid, n, 1), 0).astype(_F32)
-    uy = np.where(valid, th[..., 1] / np.where(valid, n, 1), 0).astype(_F32)
-    if singularity is None:
-        g = np.zeros((H, W), _F32)
-    else:
+    if k < 2:
+        # 2k + 1 = 3 samples do not determine a cubic (the normal equations
+        # are singular): this used to fail with numpy's LinAlgError.
+        raise ValueError(f"samples must be >= 2 (a cubic needs at least 4 samples); got {samples!r}")
+    if singularity is not None:
         g = np.asarray(singularity, _F32)
         if g.shape != (H, W):
             raise ValueError(f"singularity must have shape {(H, W)}; got {g.shape}")
-        g = np.where(np.isfinite(g), g, 1).astype(_F32)
-    g = np.where(np.isfinite(h), g, 1).astype(_F32)
-    h = np.where(np.isfinite(h), h, 0).astype(_F32)
+    nw = _resolve_workers(workers)
+    h = np.asarray(h, _F32)
+    th = np.asarray(th, _F32)
+    hfin = np.isfinite(h)
 
-    # Padded planes: h edge-replicated, gamma = 1 outside the image.
-    hp = np.pad(h, 1, mode="edge")
-    gp = np.pad(g, 1, constant_values=1)
-    rows, cols = np.mgrid[0:H, 0:W].astype(_F32)
-    drow, dcol = -uy, ux     # one unit of t in (row, col)
+    # Interleaved padded plane: (h edge-replicated, gamma = 1 outside the
+    # image), P = k + 1 pixels wide so that no sample needs clamping.
+    P = k + 1
+    Hp, Wp = H + 2 * P, W + 2 * P
+    HG = np.empty((Hp, Wp, 2), _F32)
+    hin = HG[P:P + H, P:P + W, 0]
+    np.copyto(hin, h)
+    hin[~hfin] = 0
+    HG[P:P + H, :P, 0] = hin[:, :1]
+    HG[P:P + H, P + W:, 0] = hin[:, -1:]
+    HG[:P, :, 0] = HG[P, :, 0]
+    HG[P + H:, :, 0] = HG[P + H - 1, :, 0]
+    HG[..., 1] = 1
+    gin = HG[P:P + H, P:P + W, 1]
+    if singularity is None:
+        gin[hfin] = 0
+    else:
+        np.copyto(gin, g)
+        gin[~(np.isfinite(g) & hfin)] = 1
+    scan = bool(gin.any())
+    del gin, hin
+    HGc = HG.view(np.complex64).reshape(-1)
 
-    # Singularity scan: tau+- in units of the unit step.
-    tau = np.full((H, W), k + 1, _F32)
-    for sgn in ((1, -1) if g.any() else ()):
-        acc = np.zeros((H, W), _F32)
-        for j in range(1, k + 1):
-            acc += _bilinear(gp, rows + (sgn * j) * drow, cols + (sgn * j) * dcol)
-            hit = (acc > GAMMA_MAX) & (tau > j)
-            tau[hit] = j
-    # The image border stops sampling too: every sample stays inside.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ex = np.full((H, W), np.inf, _F32)
-        for dv, lim in ((dcol, W - 1), (drow, H - 1)):
-            pos = rows if dv is drow else cols
-            a = np.abs(dv)
-            ahead = np.where(dv > 0, lim - pos, pos)       # along +theta
-            behind = np.where(dv > 0, pos, lim - pos)      # along -theta
-            ex = np.minimum(ex, np.where(a > 1e-6, np.minimum(ahead, behind) / a, np.inf))
-    step = np.minimum(tau / _F32(k + 1), ex / _F32(k)).astype(_F32)
-    valid &= step > 1e-3
-
-    # Least-squares cubic in u = t / step (pseudo-inverse for unit step).
     u = np.arange(-k, k + 1, dtype=np.float64)
     X = np.stack((u ** 3, u ** 2, u, np.ones_like(u)), axis=1)
-    P = np.linalg.solve(X.T @ X, X.T).astype(_F32)        # (4, 2k+1)
-    coef = np.zeros((4, H, W), _F32)
-    sr, sc = step * drow, step * dcol
-    for i in range(-k, k + 1):
-        hi = _bilinear(hp, rows + i * sr, cols + i * sc)
+    Pinv = np.linalg.solve(X.T @ X, X.T).astype(_F32)    # (4, 2k+1)
+
+    out_off = np.zeros((H, W), _F32)
+    out_h = np.zeros((H, W), _F32)
+    out_c = np.zeros((H, W), _F32)
+    out_s = np.zeros((H, W), _F32)
+    out_d = np.zeros((H, W, 2), _F32)
+    out_v = np.zeros((H, W), bool)
+    kf = _F32(k)
+    k1f = _F32(k + 1)
+
+    base = (P - 1) * Wp + (P - 1)
+
+    def sample(rf, cf, off_r, off_c):
+        """(h, gamma) bilinear at unpadded (rf + off_r, cf + off_c), complex64.
+        The position is rounded as an absolute coordinate plus one (the
+        1-pixel padded frame of the reference implementation) so that the
+        weights, hence the results, are those of :func:`_bilinear`."""
+        r = rf + off_r
+        r += 1
+        c = cf + off_c
+        c += 1
+        fl_r = np.floor(r)
+        fl_c = np.floor(c)
+        r -= fl_r
+        c -= fl_c
+        ii = fl_r.astype(np.intp)
+        ii *= Wp
+        ii += fl_c.astype(np.intp)
+        ii += base
+        # complex64 = (h, gamma): a real weight times it is exactly the two
+        # float32 products, without NumPy's slow (N, 2) broadcasting.
+        v00 = HGc.take(ii)
+        ii += 1
+        v01 = HGc.take(ii)
+        ii += Wp
+        v11 = HGc.take(ii)
+        ii -= 1
+        v10 = HGc.take(ii)
+        top = v01 - v00
+        top *= c
+        top += v00
+        bot = v11 - v10
+        bot *= c
+        bot += v10
+        bot -= top
+        bot *= r
+        bot += top
+        return bot
+
+    def band(rows):
+        r0, r1 = rows
+        ts = th[r0:r1]
+        tx = ts[..., 0].reshape(-1)
+        ty = ts[..., 1].reshape(-1)
+        with np.errstate(invalid="ignore", over="ignore"):
+            nrm = np.sqrt(tx * tx + ty * ty)
+            sel = np.flatnonzero(hfin[r0:r1].reshape(-1) & np.isfinite(nrm) & (nrm > 1e-6))
+        if sel.size == 0:
+            return
+        nrm = nrm[sel]
+        ux = tx[sel] / nrm
+        uy = ty[sel] / nrm
+        del nrm
+        rr = sel // W
+        cc = sel - rr * W
+        rr += r0
+        rf = rr.astype(_F32)
+        cf = cc.astype(_F32)
+        drow = -uy
+        dcol = ux
+        # Singularity scan at unit step; its h samples are kept for the fit.
+        hs = {0: h[r0:r1].reshape(-1)[sel]}
+        tau = np.full(sel.size, k1f, _F32)
+        for sgn in (1, -1):
+            acc = np.zeros(sel.size, _F32) if scan else None
+            for j in range(1, k + 1):
+                v = sample(rf, cf, (sgn * j) * drow, (sgn * j) * dcol)
+                hs[sgn * j] = v.real.copy()
+                if scan:
+                    acc += v.imag
+                    tau[(acc > GAMMA_MAX) & (tau > j)] = j
+        # The image border stops sampling too: every sample stays inside.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ex = np.full(sel.size, np.inf, _F32)
+            for dv, lim, pos in ((dcol, W - 1, cf), (drow, H - 1, rf)):
+                a = np.abs(dv)
+                near = np.minimum(pos, _F32(lim) - pos)
+                ex = np.minimum(ex, np.where(a > 1e-6, near / a, np.inf))
+        step = np.minimum(tau / k1f, ex / kf).astype(_F32)
+        del ex, tau
+        # Pixels whose step shrank: sample h again at i * step.
+        redo = np.flatnonzero(step != 1)
+        if redo.size:
+            sr = step[redo] * drow[redo]
+            sc = step[redo] * dcol[redo]
+            rf_, cf_ = rf[redo], cf[redo]
+            for i in range(1, k + 1):
+                for sgn in (1, -1):
+                    hs[sgn * i][redo] = sample(rf_, cf_, (sgn * i) * sr, (sgn * i) * sc).real
+            del sr, sc, rf_, cf_
+        del rf, cf
+        keep = np.flatnonzero(step > 1e-3)
+        if keep.size < sel.size:
+            sel, step, ux, uy = sel[keep], step[keep], ux[keep], uy[keep]
+            hs = {i: v[keep] for i, v in hs.items()}
+        # Least-squares cubic in u = t / step, summed in the order i = -k..k.
+        coef = []
         for m in range(4):
-            coef[m] += P[m, i + k] * hi
-    del sr, sc
-    a, b, c, d = coef
-    disc = b * b - 3 * a * c
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        sq = np.sqrt(np.maximum(disc, 0))
-        den = sq - b
-        scale = np.abs(a) + np.abs(b) + np.abs(c) + np.abs(d) + _F32(_TINY)
-        ok = valid & (disc > 0) & (den > 1e-6 * scale)
-        um = np.where(ok, c / np.where(ok, den, 1), 0).astype(_F32)
-        ok &= np.abs(um) <= k
-    um = np.where(ok, um, 0).astype(_F32)
-    ph = ((a * um + b) * um + c) * um + d
-    st = np.where(ok, step, 1)
-    curv = -2 * sq / (st * st)
-    off = um * step
-    z = _F32(0)
-    return Profiles(
-        offset=np.where(ok, off, z).astype(_F32),
-        height=np.where(ok, ph, z).astype(_F32),
-        curvature=np.where(ok, curv, z).astype(_F32),
-        step=np.where(valid, step, z).astype(_F32),
-        direction=np.stack((ux, uy), axis=2) * ok[..., None],
-        valid=ok,
-    )
+            acc = hs[-k] * Pinv[m, 0]
+            for i in range(-k + 1, k + 1):
+                acc += Pinv[m, i + k] * hs[i]
+            coef.append(acc)
+        del hs
+        a, b, c, d = coef
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            disc = b * b - 3 * a * c
+            sq = np.sqrt(np.maximum(disc, 0))
+            den = sq - b
+            scale = np.abs(a) + np.abs(b) + np.abs(c) + np.abs(d) + _F32(_TINY)
+            ok = (disc > 0) & (den > 1e-6 * scale)
+            um = np.where(ok, c / np.where(ok, den, 1), 0).astype(_F32)
+            ok &= np.abs(um) <= k
+        gi = sel + r0 * W                         # flat image index
+        out_s.reshape(-1)[gi] = step
+        okk = np.flatnonzero(ok)
+        if okk.size == 0:
+            return
+        um = um[okk]
+        a, b, c, d = a[okk], b[okk], c[okk], d[okk]
+        st = step[okk]
+        gi = gi[okk]
+        out_off.reshape(-1)[gi] = um * st
+        out_h.reshape(-1)[gi] = ((a * um + b) * um + c) * um + d
+        out_c.reshape(-1)[gi] = -2 * sq[okk] / (st * st)
+        od = out_d.reshape(-1, 2)
+        od[gi, 0] = ux[okk]
+        od[gi, 1] = uy[okk]
+        out_v.reshape(-1)[gi] = True
+
+    _run_bands(band, H, W, nw)
+    return Profiles(offset=out_off, height=out_h, curvature=out_c, step=out_s,
+                    direction=out_d, valid=out_v)
 
 
 def skeleton_points(profiles: Profiles):
@@ -357,6 +519,38 @@ def skeleton_points(profiles: Profiles):
 
 # ---------------------------------------------------------------------------
 # helpers
+
+
+_BAND_PIXELS = 1 << 15      # pixels per band of rows: temporaries stay in cache
+
+
+def _resolve_workers(workers):
+    if workers is None:
+        try:
+            n = len(os.sched_getaffinity(0))
+        except (AttributeError, OSError):
+            n = os.cpu_count() or 1
+        return max(1, min(n, 8))
+    workers = _desc._check_int(workers, "workers")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1; got {workers}")
+    return workers
+
+
+def _run_bands(fn, H, W, workers):
+    """Call ``fn((r0, r1))`` on bands of rows covering [0, H), about
+    ``_BAND_PIXELS`` pixels each, on ``workers`` threads (NumPy releases the
+    GIL in its loops). ``fn`` must write only its own rows: the result is
+    then independent of the bands and the threads."""
+    rows = max(1, -(-_BAND_PIXELS // max(W, 1)))
+    bands = [(r, min(r + rows, H)) for r in range(0, H, rows)]
+    if workers <= 1 or len(bands) < 2:
+        for b in bands:
+            fn(b)
+        return
+    with ThreadPoolExecutor(min(workers, len(bands))) as pool:
+        for _ in pool.map(fn, bands):
+            pass
 
 
 def _bilinear(padded, rows, cols):
@@ -386,25 +580,34 @@ def _sobel_xy(a):
     return np.stack((dcol, -drow)).astype(_F32)
 
 
-def _finish(g, conductance, iterations, step, valid):
+def _finish(g, conductance, iterations, step, valid, workers=None):
     if iterations > 0:
         if conductance is None:
             conductance = np.ones(g.shape[1:], _F32) if valid is None else valid.astype(_F32)
-        _desc.diffuse(g, np.asarray(conductance, _F32), iterations, step=step)
+        _desc.diffuse(g, np.asarray(conductance, _F32), iterations, step=step,
+                      workers=_resolve_workers(workers))
     h = np.sqrt(g[0] * g[0] + g[1] * g[1])
-    theta = _unit(np.moveaxis(g, 0, -1))
+    theta = _unit_planes(g[0], g[1], valid, n=h)
     if valid is not None:
         h *= valid
-        theta *= valid[..., None]
-    return h.astype(_F32), theta.astype(_F32)
+    return h.astype(_F32, copy=False), theta
 
 
-def _unit(v):
-    v = np.asarray(v, _F32)
-    n = np.sqrt(v[..., 0] ** 2 + v[..., 1] ** 2)
-    ok = np.isfinite(n) & (n > _TINY)
-    out = np.zeros(v.shape, _F32)
-    out[ok] = v[ok] / n[ok, None]
+def _unit_planes(vx, vy, valid=None, n=None):
+    """(H, W, 2) float32 unit vectors of the components ``vx``, ``vy``; zero
+    where the norm ``n`` (computed if not given) is not finite or <= _TINY,
+    or where ``valid`` is False."""
+    vx = np.asarray(vx, _F32)
+    vy = np.asarray(vy, _F32)
+    with np.errstate(invalid="ignore", over="ignore"):
+        if n is None:
+            n = np.sqrt(vx * vx + vy * vy)
+        ok = np.isfinite(n) & (n > _TINY)
+    if valid is not None:
+        ok &= valid
+    out = np.zeros(vx.shape + (2,), _F32)
+    np.divide(vx, n, out=out[..., 0], where=ok)
+    np.divide(vy, n, out=out[..., 1], where=ok)
     return out
 
 

@@ -222,3 +222,33 @@ def test_surface_edge_ridge_valley_inflection_from_descriptor():
     assert h.max() > 0.5 and np.allclose(th[..., 1], 0)
     h, th = features("inflection", descriptor=desc)
     assert h.shape == (n, n) and np.all(np.isfinite(h))
+
+
+def test_bands_and_threads_do_not_change_results(monkeypatch):
+    """Profiles and singularities are computed band by band of rows, on
+    threads: any banding and any thread count give the same bits."""
+    h, d, r = wavy(97)
+    gamma = singularity(d)
+    gamma[40:44, 10:60] = 0.7
+    h[5, 7] = np.nan
+    ref = extract_profiles(h, d, gamma, workers=1)
+    gref = singularity(d, workers=1)
+    for band_pixels, workers in ((97, 3), (97 * 5, 2), (1 << 20, 4)):
+        monkeypatch.setattr(lines, "_BAND_PIXELS", band_pixels)
+        p = extract_profiles(h, d, gamma, workers=workers)
+        for f in ("offset", "height", "curvature", "step", "direction", "valid"):
+            assert np.array_equal(getattr(p, f), getattr(ref, f)), f
+        assert np.array_equal(singularity(d, workers=workers), gref)
+    again = extract_profiles(h, d, gamma, workers=1)
+    assert all(np.array_equal(getattr(again, f), getattr(ref, f))
+               for f in ("offset", "height", "curvature", "step", "direction", "valid"))
+
+
+def test_samples_must_determine_a_cubic():
+    h, d, r = wavy(33)
+    with pytest.raises(ValueError, match="samples"):
+        extract_profiles(h, d, samples=1)
+    with pytest.raises(ValueError, match="workers"):
+        extract_profiles(h, d, workers=0)
+    p = extract_profiles(h, d, samples=2)
+    assert p.valid.any()
