@@ -111,6 +111,12 @@ def residual(predicted, target):
 #: the other by rounding and draws dashes; 2 keeps both, which gives
 #: continuous lines about 3 pixels wide, like Freestyle's default 3-pixel line.
 CONTOUR_STYLE = {"mode": "ink", "size": 2.0, "ink_width": 2.0}
+#: Contours whose h = |grad depth| (per pixel) is below this fraction of the
+#: median depth are skipped: a depth step of about 1 % (a step D gives about
+#: D / 2 on the two pixels that straddle it). Ink draws every maximum of h
+#: however weak, and the piecewise-linear depth of a coarse mesh has one at
+#: every kink between facets; this keeps the occluding contours only.
+CONTOUR_MIN_STEP = 0.005
 #: Ridge style: pencil (weight fades with the ridge's height), 2-pixel disk.
 RIDGE_STYLE = {"mode": "pencil", "size": 2.0}
 
@@ -120,12 +126,24 @@ def over(top, bottom):
     return top + (1 - top[..., 3:4]) * bottom
 
 
-def contour_layer(depth, *, iterations=0, **style):
+def contour_min_height(depth, fraction=CONTOUR_MIN_STEP):
+    """``fraction`` times the median finite, positive depth (0 if none)."""
+    d = np.asarray(depth)
+    d = d[np.isfinite(d) & (d > 0)]
+    return float(fraction * np.median(d)) if d.size else 0.0
+
+
+def contour_layer(depth, *, iterations=0, min_step=0.0, **style):
     """Occluding-contour line layer (H, W, 4) premultiplied RGBA: features,
     singularity, profiles, then brush and tone map (``brushes.render``).
-    ``style``: ``brushes.render`` arguments (default :data:`CONTOUR_STYLE`)."""
+    ``min_step``: skip contours below :func:`contour_min_height` of it
+    (0: every maximum, the thesis's ink; :data:`CONTOUR_MIN_STEP`: about 1 %
+    depth steps and up). ``style``: ``brushes.render`` arguments (default
+    :data:`CONTOUR_STYLE`)."""
     from expressive_addon.core import brushes, lines
     style = {**CONTOUR_STYLE, **style}
+    if min_step and "min_height" not in style:
+        style["min_height"] = contour_min_height(depth, min_step)
     mode = style.pop("mode")
     h, theta = lines.features("contour", depth=depth, iterations=iterations)
     gamma = lines.singularity(theta, depth=depth)
@@ -159,15 +177,17 @@ def ridge_layer(descriptor, depth, *, height_scale=None, **style):
     return brushes.render(prof, mode, **style)
 
 
-def our_lines(normal, depth, *, ridges=True, ridge_scale=None, descriptor_iterations=2):
-    """Our line image of one frame: contours (ink) over ridges (pencil).
+def our_lines(normal, depth, *, ridges=True, ridge_scale=None, descriptor_iterations=2,
+              contour_min_step=0.0):
+    """Our line image of one frame: contours (ink; ``contour_min_step``, see
+    :func:`contour_layer`) over ridges (pencil).
 
     Returns ``(rgba, parts, ridge_scale)``: the composite, the layers by name
     ('contour', and 'ridge' when ``ridges``) and the ridge height scale used;
     pass that back as ``ridge_scale`` for the next frame, so every frame of a
     sequence weighs its ridges alike."""
     from expressive_addon.core import descriptor as desc
-    parts = {"contour": contour_layer(depth)}
+    parts = {"contour": contour_layer(depth, min_step=contour_min_step)}
     out = parts["contour"]
     if ridges:
         d = desc.compute(normal, depth, foreshortening=0.4, iterations=descriptor_iterations)

@@ -17,7 +17,8 @@ pedestal, whose lines are coherent for any method, dilutes the whole-frame
 numbers). Baselines: no warp (L_t against L_t+1) and an unrelated image (L_t
 mirrored left-right). Run with ``pytest -s`` to see the table.
 
-Lines here: our occluding contours (ink) and apparent ridges (pencil), from
+Lines here: our occluding contours (ink; every maximum of |grad depth|, and
+again without the depth steps under about 1 %) and apparent ridges (pencil), from
 the frame's depth and normal passes through the core API; Freestyle's default
 line set (silhouettes, borders, creases; 3-pixel black lines) rendered as its
 own pass in the same render.
@@ -229,14 +230,21 @@ def test_vector_warp_predicts_the_next_beauty(turntable):
 # line coherence, ours and Freestyle's
 
 
+OURS = ("contour", "contour >= 1% step", "contour+ridge")
+
+
 def _our_images(turntable):
-    """Per frame: our contour alpha and our contour + ridge alpha (the ridge
+    """Per frame, our line alpha: contours (ink, every maximum of |grad d|),
+    the same without the depth steps under about 1 % (``CONTOUR_MIN_STEP``:
+    silhouettes only, no facet kinks), and contours over ridges (the ridge
     pencil's height scale is the first frame's, kept for the next ones)."""
     out, scale = {}, None
     for f in FRAMES:
         p = turntable[f]["passes"]
         rgba, parts, scale = lf.our_lines(p.normal, p.depth, ridge_scale=scale)
-        out[f] = {"contour": parts["contour"][..., 3], "contour+ridge": rgba[..., 3]}
+        strict = lf.contour_layer(p.depth, min_step=lf.CONTOUR_MIN_STEP)
+        out[f] = {"contour": parts["contour"][..., 3], "contour >= 1% step": strict[..., 3],
+                  "contour+ridge": rgba[..., 3]}
     return out
 
 
@@ -258,13 +266,13 @@ def _measure(images, turntable):
     return dict(zip(keys, r.tolist())), float(np.mean([images[f].mean() for f in FRAMES]))
 
 
-HEADER = ("%-22s %6s | %8s %8s %9s | %8s %8s | %8s %8s"
+HEADER = ("%-24s %6s | %8s %8s %9s | %8s %8s | %8s %8s"
           % ("lines", "cover", "resid", "no warp", "unrelated", "chamfer", "no warp",
              "resid mv", "chamf mv"))
 
 
 def _row(name, m, cover):
-    return ("%-22s %6.3f | %8.3f %8.3f %9.3f | %7.2fpx %7.2fpx | %8.3f %7.2fpx"
+    return ("%-24s %6.3f | %8.3f %8.3f %9.3f | %7.2fpx %7.2fpx | %8.3f %7.2fpx"
             % (name, cover, m["residual"], m["residual_nowarp"], m["residual_unrelated"],
                m["chamfer"], m["chamfer_nowarp"], m["residual_moving"], m["chamfer_moving"]))
 
@@ -275,7 +283,7 @@ def test_our_lines_are_coherent(turntable):
     print("\nturntable frames %s at %dx%d, Cycles %d samples; mean over the pairs"
           % (FRAMES, SIZE[0], SIZE[1], SAMPLES))
     print(HEADER)
-    for kind in ("contour", "contour+ridge"):
+    for kind in OURS:
         imgs = {f: ours[f][kind] for f in FRAMES}
         m, cover = _measure(imgs, turntable)
         print(_row("ours " + kind, m, cover))
@@ -298,22 +306,29 @@ def test_coherence_beside_freestyle(turntable):
             "Freestyle rendered no lines on frame %d" % f
     ours = _our_images(turntable)
     m_fs, c_fs = _measure(fs, turntable)
-    m_ours, c_ours = _measure({f: ours[f]["contour"] for f in FRAMES}, turntable)
-    m_both, c_both = _measure({f: ours[f]["contour+ridge"] for f in FRAMES}, turntable)
+    m = {kind: _measure({f: ours[f][kind] for f in FRAMES}, turntable) for kind in OURS}
     print("\ncoherence on turntable frames %s at %dx%d (Blender %s); mean over the pairs"
           % (FRAMES, SIZE[0], SIZE[1], bpy.app.version_string))
     print(HEADER)
-    print(_row("ours contour", m_ours, c_ours))
-    print(_row("ours contour+ridge", m_both, c_both))
+    for kind in OURS:
+        print(_row("ours " + kind, *m[kind]))
     print(_row("Freestyle (default)", m_fs, c_fs))
-    print("ours contour / Freestyle: residual %.2f, chamfer %.2f (moving region: %.2f, %.2f)"
-          % (m_ours["residual"] / m_fs["residual"], m_ours["chamfer"] / m_fs["chamfer"],
-             m_ours["residual_moving"] / m_fs["residual_moving"],
-             m_ours["chamfer_moving"] / m_fs["chamfer_moving"]))
+    for kind in OURS:
+        mo = m[kind][0]
+        print("ours %s / Freestyle: residual %.2f, chamfer %.2f (moving region: %.2f, %.2f)"
+              % (kind, mo["residual"] / m_fs["residual"], mo["chamfer"] / m_fs["chamfer"],
+                 mo["residual_moving"] / m_fs["residual_moving"],
+                 mo["chamfer_moving"] / m_fs["chamfer_moving"]))
     # Freestyle's lines, drawn along mesh edges, are coherent too.
     assert m_fs["residual"] < 0.85 * m_fs["residual_nowarp"], m_fs
-    # Measured on 4.5.15 and 5.2.3: the residuals are within a few per cent
-    # of each other and our chamfer is about 0.8 of Freestyle's; the bound
-    # leaves room for sampling noise, not for a regression to dashed lines.
-    assert m_ours["residual"] <= 1.2 * m_fs["residual"], (m_ours, m_fs)
-    assert m_ours["chamfer"] <= 1.2 * m_fs["chamfer"], (m_ours, m_fs)
+    # Measured on 4.5.15 and 5.2.3 (frames 1-3): our ink contours' residual
+    # is Freestyle's within 1 % and their chamfer about 0.67 of it; with the
+    # 1 % step threshold the residual is about 1.25 x Freestyle's (lines
+    # that hover at the threshold blink) and the chamfer about 0.95 x. The
+    # bounds leave room for sampling noise, not for a regression (dashed or
+    # flickering lines).
+    mc, ms = m["contour"][0], m["contour >= 1% step"][0]
+    assert mc["residual"] <= 1.2 * m_fs["residual"], (mc, m_fs)
+    assert mc["chamfer"] <= 1.2 * m_fs["chamfer"], (mc, m_fs)
+    assert ms["residual"] <= 1.45 * m_fs["residual"], (ms, m_fs)
+    assert ms["chamfer"] <= 1.2 * m_fs["chamfer"], (ms, m_fs)
