@@ -432,6 +432,12 @@ def build_turntable(scene):
     bm = bmesh.new()
     bmesh.ops.create_cone(bm, cap_ends=True, cap_tris=False, segments=64,
                           radius1=1.5, radius2=1.5, depth=0.4)
+    # A smooth round side with sharp rims: the 64 facets would otherwise be
+    # creases (and ridge lines) of their own.
+    for f in bm.faces:
+        f.smooth = True
+    for e in bm.edges:
+        e.smooth = not (e.is_manifold and e.calc_face_angle(0.0) > math.radians(30.0))
     pedestal_me = _bmesh_to_mesh(bm, "Pedestal")
     pmat = principled_material("PedestalMat", (0.55, 0.57, 0.6), roughness=0.6)
     add_object(scene, "Pedestal", pedestal_me, pmat, pass_index=2, location=(0.0, 0.0, -1.2))

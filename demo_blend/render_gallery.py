@@ -17,6 +17,11 @@ For every demo scene it writes, into ``--out``:
   with the same colour scale: the automatic level of detail drops fine detail;
 * ``<scene>_descriptor_importance.png``  with a focus-distance importance map:
   full detail at the nearest part, the coarse scale further away (fig. 4.7 right);
+* ``<scene>_lines_<style>.png``  implicit-brush line layers (thesis ch. 7-8):
+  ridges and valleys in two styles on relief, contours and ridges on the
+  turntable and the deforming mesh, ridges of the wavy field (fig. 7.2);
+* ``turntable_lines.gif`` / ``.mp4``  the turntable with its lines, every
+  other frame (frames in ``turntable_lines/``);
 * ``passes/<scene>.<frame>.exr``  the float passes and descriptor AOVs (multilayer EXR);
 * ``index.html``  a contact sheet of all images.
 
@@ -36,9 +41,11 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 from mathutils import Vector  # noqa: E402
 
-from demo_blend import build_demos  # noqa: E402
-from expressive_addon.blender import compat, descriptor_frames, exr, images, materials, passes  # noqa: E402
+from demo_blend import animation, build_demos  # noqa: E402
+from expressive_addon.blender import (colour, compat, descriptor_frames, exr, images,  # noqa: E402
+                                      lines_stage, materials, passes)
 from expressive_addon.core import aov, descriptor, visualise  # noqa: E402
+from expressive_addon.core.line_layers import LayerSpec  # noqa: E402
 
 #: (scene, frames) shown in the gallery.
 GALLERY = [("relief", [1]), ("wavy", [1]), ("turntable", [1, 7]), ("deforming", [13])]
@@ -95,6 +102,78 @@ def descriptor_views(name, p, scene, frame, out_dir, percentage, samples, engine
 
 #: Scenes whose first frame is also shown in every shading style.
 STYLED = ("relief", "turntable")
+
+_INK = dict(mode="ink", size=2.0, height_scale=0.15, threshold=0.5)
+_PENCIL = dict(mode="pencil", size=2.5, pencil_sigma=1.0, height_scale=0.2, threshold=0.35)
+
+#: Line styles per scene: (style name, background, layers bottom to top).
+LINE_STYLES = {
+    "relief": [
+        ("ink", "RENDER", [
+            LayerSpec(name="valleys", kind="valley", color=(0.05, 0.15, 0.6), **_INK),
+            LayerSpec(name="ridges", kind="ridge", color=(0.0, 0.0, 0.0), **_INK)]),
+        ("pencil", "PAPER", [
+            LayerSpec(name="valleys", kind="valley", color=(0.1, 0.2, 0.5), paper=0.4,
+                      interruptions=0.3, **_PENCIL),
+            LayerSpec(name="ridges", kind="ridge", color=(0.35, 0.18, 0.05), paper=0.4,
+                      interruptions=0.3, **_PENCIL),
+            LayerSpec(name="contours", kind="contour", mode="ink", size=2.0,
+                      color=(0.1, 0.1, 0.1))]),
+    ],
+    "wavy": [("ridges", "PAPER", [
+        LayerSpec(name="ridges", kind="ridge", mode="pencil", size=3.0, color=(0.1, 0.1, 0.1))])],
+    "turntable": [("contours_ridges", "RENDER", [
+        LayerSpec(name="ridges", kind="ridge", color=(0.3, 0.12, 0.02), **_PENCIL),
+        LayerSpec(name="contours", kind="contour", size=2.5, color=(0.0, 0.0, 0.0))])],
+    "deforming": [("contours_ridges", "RENDER", [
+        LayerSpec(name="ridges", kind="ridge", color=(0.3, 0.12, 0.02), **_PENCIL),
+        LayerSpec(name="contours", kind="contour", size=2.5, color=(0.0, 0.0, 0.0))])],
+}
+
+#: Frames of the turntable animation with lines (every other frame of 24).
+ANIMATION_FRAMES = list(range(1, 25, 2))
+
+
+def render_lines(stem, scene, p, out_dir, styles=None):
+    """Every line style of the scene on the passes ``p``: ``<stem>_lines_<style>.png``."""
+    written = []
+    view = colour.view_settings(scene)
+    for style, background, specs in styles or LINE_STYLES.get(stem.split("_")[0], []):
+        settings = lines_stage.LinesSettings(specs, background=background, view=view,
+                                             write_layers=False)
+        comp, _layers = lines_stage.draw(lines_stage.frame_inputs(p, settings), settings)
+        written.append(images.write_png(os.path.join(out_dir, "%s_lines_%s.png" % (stem, style)),
+                                        comp))
+    return written
+
+
+def render_turntable_animation(out_dir, blend_dir, percentage, samples, engine, log):
+    """The turntable with contours and ridges over 12 frames: GIF, MP4 and the PNG frames."""
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(blend_dir, "turntable.blend"))
+    scene = bpy.context.scene
+    folder = os.path.join(out_dir, "turntable_lines")
+    os.makedirs(folder, exist_ok=True)
+    (_, background, specs), = LINE_STYLES["turntable"]
+    settings = lines_stage.LinesSettings(specs, background=background,
+                                         view=colour.view_settings(scene), write_layers=False)
+    pngs, frames = [], []
+    for i, f in enumerate(ANIMATION_FRAMES):
+        t0 = time.time()
+        p = passes.render_passes(scene, f, engine=engine, samples=samples,
+                                 resolution_percentage=percentage)
+        comp, _ = lines_stage.draw(lines_stage.frame_inputs(p, settings), settings)
+        path = images.write_png(os.path.join(folder, "frame.%04d.png" % f), comp)
+        pngs.append(path)
+        frames.append(np.round(np.clip(comp[..., :3], 0, 1) * 255).astype(np.uint8))
+        log("  turntable lines frame %d (%d/%d): %.1f s" % (f, i + 1, len(ANIMATION_FRAMES),
+                                                           time.time() - t0))
+    fps = max(1, int(round(scene.render.fps / 2)))
+    written = [animation.write_gif(os.path.join(out_dir, "turntable_lines.gif"), frames, fps)]
+    try:
+        written.append(animation.write_mp4(os.path.join(out_dir, "turntable_lines.mp4"), pngs, fps))
+    except (RuntimeError, ValueError) as exc:
+        log("  warning: no MP4 (%s); the GIF is written" % exc)
+    return written
 
 
 def render_styles(stem, scene, frame, desc, out_dir, percentage, samples, engines, log):
@@ -156,6 +235,10 @@ def render_scene(name, frames, out_dir, blend_dir, percentage, samples, engine, 
             desc, files = descriptor_views(stem, p, scene, frame, out_dir, percentage, samples,
                                            engine)
             written += files
+            t1 = time.time()
+            written += render_lines(stem, scene, p, out_dir)
+            if name in LINE_STYLES:
+                log("  %s lines: %.1f s" % (stem, time.time() - t1))
             if name in STYLED and style_engines:
                 written += render_styles(stem, scene, frame, desc, out_dir, percentage, samples,
                                          style_engines, log)
@@ -174,7 +257,7 @@ def render_scene(name, frames, out_dir, blend_dir, percentage, samples, engine, 
 def write_index(out_dir, files):
     """``index.html``: a contact sheet of the PNGs, one row per scene."""
     import html
-    pngs = [os.path.relpath(f, out_dir) for f in files if f.endswith(".png")]
+    pngs = [os.path.relpath(f, out_dir) for f in files if f.endswith((".png", ".gif"))]
     rows = {}
     for f in pngs:
         rows.setdefault(f.split("_")[0], []).append(f)
@@ -186,7 +269,7 @@ def write_index(out_dir, files):
         parts.append("<h2>%s</h2>" % html.escape(scene))
         for f in items:
             parts.append("<figure><img src='%s' alt='%s'><figcaption>%s</figcaption></figure>"
-                         % (html.escape(f), html.escape(f), html.escape(f[:-4])))
+                         % (html.escape(f), html.escape(f), html.escape(f.rsplit(".", 1)[0])))
     parts.append("</body></html>")
     path = os.path.join(out_dir, "index.html")
     with open(path, "w", encoding="utf-8") as fh:
@@ -205,6 +288,8 @@ def main(argv=None):
     ap.add_argument("--only", default="", help="comma-separated scene names")
     ap.add_argument("--style-engines", default="CYCLES,EEVEE",
                     help="engines of the shading-style renders (comma-separated; empty: none)")
+    ap.add_argument("--no-animation", action="store_true",
+                    help="skip the turntable animation with lines (GIF and MP4)")
     args = ap.parse_args(argv)
 
     names = [n for n, _ in GALLERY]
@@ -226,6 +311,10 @@ def main(argv=None):
         written += render_scene(name, frames, args.out, args.blend_dir, args.percentage,
                                 args.samples, args.engine, log,
                                 tuple(e for e in args.style_engines.split(",") if e))
+    if not args.no_animation and any(n == "turntable" for n, _ in todo):
+        log("turntable animation with lines (%d frames)" % len(ANIMATION_FRAMES))
+        written += render_turntable_animation(args.out, args.blend_dir, args.percentage,
+                                              args.samples, args.engine, log)
     written.append(write_index(args.out, written))
     log("wrote %d files into %s" % (len(written), args.out))
     return written

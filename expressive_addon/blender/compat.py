@@ -173,6 +173,20 @@ def ensure_compositor_tree(scene):
     return tree, out, created
 
 
+def sequencer_strips(scene):
+    """The strip collection of ``scene``'s sequencer, made if needed (5.x: ``strips``,
+    4.5: ``sequences``)."""
+    ed = scene.sequence_editor or scene.sequence_editor_create()
+    return ed.strips if hasattr(ed, "strips") else ed.sequences
+
+
+def set_movie_output(image_settings):
+    """Make the render output a movie (5.x: media type VIDEO first, then FFMPEG)."""
+    if hasattr(image_settings, "media_type"):
+        image_settings.media_type = 'VIDEO'
+    image_settings.file_format = 'FFMPEG'
+
+
 def alpha_over_sockets(node):
     """``(factor, background, foreground)`` inputs of a CompositorNodeAlphaOver
     (4.5: Fac, Image, Image_001; 5.x: Background, Foreground, Fac)."""
