@@ -11,6 +11,9 @@ both driven by the pixel's profile (:class:`lines.Profiles`), eq. 8.1:
 with d_s = |offset| the distance to the skeleton, T_p a similarity (rotation
 that aligns the footprint's u axis with the skeleton, i.e. perpendicular to
 the profile direction, and a scale), f_p the footprint times its colour.
+Footprints (:data:`FOOTPRINTS`): 'disk', 'square', and the procedural disks
+'soft' (smooth falloff) and 'rough' (noisy edge) of
+:func:`procedural_footprint`, or any image or callable.
 The sum is done as the thesis's GPU does it (one quad per pixel, additive
 blending), here as a loop over the footprint's integer offsets o = y - x,
 each vectorised over the pixels with a non-zero weight; then
@@ -20,15 +23,33 @@ the top, vectors (x right, y up).
 Coherent noise (8.1, [BCGF10]): :func:`value_noise` is a multi-scale value
 noise evaluated at *anchor* coordinates, not at image coordinates. The caller
 passes an anchor map (H, W, D), e.g. the object-space position of the
-surface seen by each pixel (or depth-scaled coordinates); interruptions
-(lambda * eta) read it at each pixel's *skeleton point*, the paper effect
-(I * eta) at the output pixel. The noise therefore moves with the surface and
-its lines instead of staying glued to the screen (the "shower-door" effect).
-Without an anchor map the skeleton point's image position is used: the
-noise then follows the lines' positions in the frame, but not the surface.
+surface seen by each pixel (or depth-scaled coordinates). Everything that
+belongs to a line reads it at each pixel's *skeleton point*: interruptions
+(lambda * eta), colour jitter (hue and value of f_p) and wobble (a
+displacement along the profile direction and a rotation of T_p), so all the
+pixels of a line's cross-section get the same value; the paper effect
+(I * eta) reads it at the output pixel. The noise therefore moves with the
+surface and its lines instead of staying glued to the screen (the
+"shower-door" effect). Without an anchor map the skeleton point's image
+position is used: the noise then follows the lines' positions in the frame,
+but not the surface. Every noise is a pure function of the coordinates and
+``seed``, and every amount at 0 leaves the image unchanged, bit for bit.
 
-Memory: the accumulator is 4 float32 planes (33 MB at 1920x1080) plus
-per-active-pixel buffers (a few floats per pixel whose weight is not zero).
+Speed (``benchmarks/lines_core.py``): only the pixels whose weight is over
+1e-3 are visited. Each footprint offset splats, with one scatter per
+accumulated plane into a padded accumulator (no bounds tests), only the
+pixels whose footprint can reach it (pixels sorted by scale, so these are a
+prefix); the 'disk' is not evaluated at all except on its rim. With one
+colour only alpha is accumulated and RGB = colour * alpha (within a float32
+rounding of the per-pixel sum); noise, paper and tone mapping touch only
+the pixels that were drawn. Single-threaded.
+A 1920x1080 ink or pencil layer with a 10-pixel disk takes about 50-150 ms
+on one core (it was 0.3-2 s), most of it in the scatters.
+
+Memory: one padded float32 accumulator plane per channel (1 with a fixed
+colour, 4 otherwise: 9 or 36 MB at 1920x1080 with a 10-pixel footprint),
+the (H, W) weights and the (H, W, 4) output, plus about 20 floats per
+active pixel.
 """
 
 from __future__ import annotations
@@ -43,13 +64,15 @@ __all__ = [
     "weights",
     "value_noise",
     "splat",
+    "procedural_footprint",
+    "ProceduralFootprint",
     "tone_map",
     "render",
     "composite",
 ]
 
 MODES = ("ink", "pencil", "airbrush", "custom")
-FOOTPRINTS = ("disk", "square")
+FOOTPRINTS = ("disk", "square", "soft", "rough")
 
 _F32 = np.float32
 _W_MIN = 1e-3       # weights below this are not splatted
@@ -80,25 +103,36 @@ def weights(profiles: Profiles, mode="ink", *, lam=None, sigma=None,
         'custom'   ``lam`` and ``sigma``: scalars, (H, W) arrays, or
                    callables of the profiles returning either.
     Nearly flat profiles are skipped (w = 0): |p''| < min_curvature or
-    height <= min_height, as are invalid pixels.
+    height <= min_height, as are invalid pixels. The formula is evaluated on
+    the remaining pixels only.
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}; got {mode!r}")
     valid = profiles.valid & (np.abs(profiles.curvature) >= min_curvature)
     valid &= profiles.height > min_height
-    ds = np.abs(profiles.offset)
+    idx = np.flatnonzero(valid)
+    shape = profiles.offset.shape
+
+    def sub(a):
+        """``a`` (scalar or broadcastable to the image) at the valid pixels."""
+        a = np.asarray(a)
+        if a.ndim == 0:
+            return a
+        return np.broadcast_to(a, shape).reshape(-1)[idx]
+
+    ds = np.abs(sub(profiles.offset))
     if mode == "ink":
-        w = (ds <= _F32(0.5 * ink_width)).astype(_F32)
+        wv = (ds <= _F32(0.5 * ink_width)).astype(_F32)
     else:
         if mode == "pencil":
             if height_scale <= 0:
                 raise ValueError(f"height_scale must be > 0; got {height_scale!r}")
-            lam_ = np.clip(profiles.height / _F32(height_scale), 0, 1)
+            lam_ = np.clip(sub(profiles.height) / _F32(height_scale), 0, 1)
             sig = _F32(pencil_sigma)
         elif mode == "airbrush":
             lam_ = _F32(1)
             with np.errstate(divide="ignore"):
-                sig = _F32(sigma_scale) / np.sqrt(np.abs(profiles.curvature))
+                sig = _F32(sigma_scale) / np.sqrt(np.abs(sub(profiles.curvature)))
             sig = np.clip(np.where(np.isfinite(sig), sig, sigma_max), 0.5, sigma_max)
         else:
             if lam is None or sigma is None:
@@ -109,9 +143,12 @@ def weights(profiles: Profiles, mode="ink", *, lam=None, sigma=None,
             sig = np.asarray(sig, _F32)
             if np.any(~np.isfinite(sig)) or np.any(sig <= 0):
                 raise ValueError("custom sigma must be finite and > 0")
-        w = lam_ * np.exp(-(ds * ds) / (2 * np.square(sig)))
-    w = np.where(valid, w, 0).astype(_F32)
-    return np.nan_to_num(w, nan=0.0, posinf=0.0, neginf=0.0)
+            lam_, sig = sub(lam_), sub(sig)
+        with np.errstate(invalid="ignore", over="ignore"):
+            wv = lam_ * np.exp(-(ds * ds) / (2 * np.square(sig)))
+    w = np.zeros(shape, _F32)
+    w.reshape(-1)[idx] = np.nan_to_num(np.asarray(wv, _F32), nan=0.0, posinf=0.0, neginf=0.0)
+    return w
 
 
 # ---------------------------------------------------------------------------
@@ -174,7 +211,8 @@ def _hash(idx, seed):
 # brush and splatting (8.1, 8.3)
 
 
-def splat(weight, color, direction, scale, footprint="disk"):
+def splat(weight, color, direction, scale, footprint="disk", *, displacement=None,
+          rotation=None):
     """Unnormalised RGBA image ``I(y) = sum_x w(x) b(y - x)`` (eq. 8.1).
 
     weight : (H, W) float, w_p (0 where nothing is drawn).
@@ -184,13 +222,18 @@ def splat(weight, color, direction, scale, footprint="disk"):
         its v axis theta.
     scale : float or (H, W) float > 0, the footprint's size in pixels (its
         parametric square [-1/2, 1/2]^2 maps to scale x scale pixels).
-    footprint : 'disk', 'square', an (h, w) array in [0, 1] (row 0 = top of
-        the footprint, v up; bilinear, 0 outside), or a callable
-        ``f(u, v) -> [0, 1]`` vectorised over arrays, u, v in [-1/2, 1/2].
+    footprint : a name of :data:`FOOTPRINTS` ('disk', 'square', 'soft',
+        'rough'), an (h, w) array in [0, 1] (row 0 = top of the footprint,
+        v up; bilinear, 0 outside), or a callable ``f(u, v) -> [0, 1]``
+        vectorised over arrays, u, v in [-1/2, 1/2] (see
+        :func:`procedural_footprint`).
+    displacement : optional (H, W, 2) float, pixels (x right, y up): the
+        brush of pixel x is centred at ``x + displacement`` (wobble, 8.1).
+    rotation : optional (H, W) float, radians counter-clockwise: the
+        footprint's axes are turned by it (wobble of T_p's rotation).
 
     The brush is point-sampled at pixel centres: T_p^-1 maps the integer
     offset o = y - x (x right, y up) to ``(o . tangent, o . theta) / scale``.
-    Loop over the offsets within the footprint's circumscribed circle.
     Returns (H, W, 4) float32, premultiplied RGB and alpha, unbounded.
     """
     w = np.asarray(weight, _F32)
@@ -204,40 +247,93 @@ def splat(weight, color, direction, scale, footprint="disk"):
     if col.shape not in ((3,), (H, W, 3)):
         raise ValueError(f"color must have shape (3,) or {(H, W, 3)}; got {col.shape}")
     s = np.broadcast_to(np.asarray(scale, _F32), (H, W))
-    f = _footprint_fn(footprint)
-    w = np.where(np.isfinite(w), w, 0)
-    act = (w > _W_MIN) & np.isfinite(s) & (s > 0) & np.all(np.isfinite(th), axis=2)
-    out = np.zeros((H * W, 4), _F32)
-    if not act.any():
-        return out.reshape(H, W, 4)
-    smax = float(s[act].max())
-    if smax > max(H, W):
-        raise ValueError(
-            f"footprint of {smax:g} px is larger than the {H}x{W} image; lower scale or size")
-    r, c = np.nonzero(act)
-    wa = w[act]
-    sa = s[act]
-    tx, ty = th[act, 0], th[act, 1]         # v axis; u axis = (-ty, tx)
-    rgb = col[act] if col.ndim == 3 else np.broadcast_to(col, (wa.size, 3))
-    vals = np.concatenate((rgb * wa[:, None], wa[:, None]), axis=1).astype(_F32)
-    R = int(np.ceil(smax * np.sqrt(0.5) + 0.5))
-    for dr in range(-R, R + 1):
-        rr = r + dr
-        okr = (rr >= 0) & (rr < H)
-        for dc in range(-R, R + 1):
-            if dr * dr + dc * dc > (R + 0.5) ** 2:
-                continue
-            ox, oy = _F32(dc), _F32(-dr)
-            u = (ox * -ty + oy * tx) / sa
-            v = (ox * tx + oy * ty) / sa
-            fv = f(u, v)
-            cc = c + dc
-            ok = okr & (cc >= 0) & (cc < W) & (fv > 0)
-            if not ok.any():
-                continue
-            # Targets are distinct for one offset, so += by fancy index is exact.
-            out[rr[ok] * W + cc[ok]] += vals[ok] * fv[ok, None]
-    return out.reshape(H, W, 4)
+    fp = _footprint(footprint)
+    disp = rot = None
+    if displacement is not None:
+        disp = np.asarray(displacement, _F32)
+        if disp.shape != (H, W, 2):
+            raise ValueError(f"displacement must have shape {(H, W, 2)}; got {disp.shape}")
+    if rotation is not None:
+        rot = np.asarray(rotation, _F32)
+        if rot.shape != (H, W):
+            raise ValueError(f"rotation must have shape {(H, W)}; got {rot.shape}")
+    with np.errstate(invalid="ignore"):
+        act = (w > _W_MIN) & np.isfinite(s) & (s > 0) & np.all(np.isfinite(th), axis=2)
+        if disp is not None:
+            act &= np.all(np.isfinite(disp), axis=2)
+        if rot is not None:
+            act &= np.isfinite(rot)
+    idx = np.flatnonzero(act)
+    thf = th.reshape(-1, 2)
+    rgb = col.reshape(-1, 3)[idx] if col.ndim == 3 else col
+    planes = _accumulate(H, W, idx, w.reshape(-1)[idx], rgb, thf[idx, 0], thf[idx, 1],
+                         s.reshape(-1)[idx], fp,
+                         None if disp is None else disp.reshape(-1, 2)[idx],
+                         None if rot is None else rot.reshape(-1)[idx])
+    return _rgba(planes, rgb if col.ndim == 1 else None)
+
+
+def procedural_footprint(falloff=0.5, roughness=0.0, seed=0):
+    """A procedural disk footprint ``f(u, v)`` (thesis 8.3: "texture or
+    procedural disk"), usable as ``footprint=``.
+
+    falloff : in [0, 1], the width of the soft rim as a fraction of the
+        radius: f = 1 inside ``(1 - falloff) R``, smoothstep down to 0 at R
+        (0: a hard disk, 1: a smooth bump).
+    roughness : in [0, 1), noisy edge: the radius is ``R(phi) = 0.5 (1 -
+        roughness eta(phi))`` with eta a periodic value noise of the angle in
+        brush space (about 12 bumps around), deterministic given ``seed``.
+        The noise turns and scales with the brush (it is anchored to T_p);
+        with ``wobble_rotation`` in :func:`render` every brush shows a
+        different part of its edge.
+    """
+    return ProceduralFootprint(falloff, roughness, seed)
+
+
+class ProceduralFootprint:
+    """See :func:`procedural_footprint`. ``support`` = 0.5: f = 0 outside the
+    inscribed disk (splat evaluates it only where it can be non-zero)."""
+
+    support = 0.5
+    _TABLE = 256
+
+    def __init__(self, falloff=0.5, roughness=0.0, seed=0):
+        for name, v, hi in (("falloff", falloff, 1.0), ("roughness", roughness, 1.0)):
+            v = float(v)
+            if not (0 <= v <= hi) or (name == "roughness" and v >= 1):
+                raise ValueError(f"{name} must be in [0, 1{']' if name == 'falloff' else ')'}; got {v!r}")
+        self.falloff = float(falloff)
+        self.roughness = float(roughness)
+        self.seed = int(seed)
+        if self.roughness > 0:
+            a = np.arange(self._TABLE + 1) * (2 * np.pi / self._TABLE)
+            eta = value_noise(np.stack((np.cos(a), np.sin(a)), -1) * 2.0, scale=1.0, octaves=2,
+                              seed=self.seed).astype(np.float64)
+            eta = (eta - eta.min()) / max(eta.max() - eta.min(), 1e-12)
+            eta[-1] = eta[0]
+            self._radius = (0.5 * (1 - self.roughness * eta)).astype(_F32)
+        else:
+            self._radius = None
+
+    def __repr__(self):
+        return (f"procedural_footprint(falloff={self.falloff}, roughness={self.roughness}, "
+                f"seed={self.seed})")
+
+    def __call__(self, u, v):
+        u = np.asarray(u, _F32)
+        v = np.asarray(v, _F32)
+        r = np.sqrt(u * u + v * v)
+        if self._radius is None:
+            R = _F32(0.5)
+        else:
+            t = (np.arctan2(v, u) + _F32(np.pi)) * _F32(self._TABLE / (2 * np.pi))
+            i0 = np.clip(np.floor(t), 0, self._TABLE - 1).astype(np.intp)
+            ft = np.clip(t - i0, 0, 1)
+            R = self._radius[i0] + ft * (self._radius[i0 + 1] - self._radius[i0])
+        if self.falloff == 0:
+            return (r <= R).astype(_F32)
+        x = np.clip((R - r) / (_F32(self.falloff) * R), 0, 1)
+        return (x * x * (3 - 2 * x)).astype(_F32)
 
 
 def tone_map(image, exposure=1.0):
@@ -247,18 +343,32 @@ def tone_map(image, exposure=1.0):
     [0, 1] are unchanged (E = 1), overlapping strokes saturate instead of
     clipping per channel, and the ratios between channels (hue, and colour
     to alpha) are kept. Negative values are clipped to 0 first."""
-    I = np.maximum(np.asarray(image, _F32), 0) * _F32(exposure)
+    I = np.asarray(image, _F32)
     if I.ndim != 3 or I.shape[2] != 4:
-        raise ValueError(f"image must have shape (H, W, 4); got {I.shape}")
-    m = np.maximum(I.max(axis=2, keepdims=True), 1)
-    return (I / m).astype(_F32)
+        raise ValueError(f"image must have shape (H, W, 4); got {np.shape(image)}")
+    I = np.maximum(I, 0)
+    if exposure != 1:
+        I *= _F32(exposure)
+    _tone_map_inplace(I)
+    return I
+
+
+def _tone_map_inplace(I):
+    """Divide, in place, the pixels of I (H, W, 4) whose largest channel is
+    over 1 by it (the others would be divided by 1)."""
+    m = np.maximum(np.maximum(I[..., 0], I[..., 1]), np.maximum(I[..., 2], I[..., 3]))
+    flat = I.reshape(-1, 4)
+    over = np.flatnonzero(m.reshape(-1) > 1)
+    if over.size:
+        flat[over] /= m.reshape(-1)[over, None]
+    return I
 
 
 def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
            scale_with_height=None, color=(0.0, 0.0, 0.0), color_image=None,
            ramp=None, ramp_range=None, anchor=None, paper=0.0,
            interruptions=0.0, noise_scale=8.0, octaves=3, seed=0, exposure=1.0,
-           **weight_args):
+           color_jitter=0.0, wobble=0.0, wobble_rotation=0.0, **weight_args):
     """One line layer: weight, brush, splat, tone map (chapter 8).
 
     mode, weight_args : see :func:`weights`.
@@ -274,29 +384,79 @@ def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
         ``eta = 1 - amount + amount * value_noise(...)``;
         interruptions: lambda * eta at the skeleton point's anchor; paper:
         I * eta at the output pixel's anchor (1 where it is not finite).
+    color_jitter : amount in [0, 1] of colour variation on f_p, read at the
+        skeleton point's anchor (two noises, seeds ``seed + 11`` and ``+ 13``):
+        the hue turns about the grey axis by up to ``+-90 deg * amount`` and
+        the value moves toward white or black by up to ``0.5 * amount`` (a
+        black line gets lighter, never darker). Alpha is unchanged.
+    wobble : amount >= 0 in pixels: the brush of each pixel moves along the
+        profile direction by ``wobble * (2 eta - 1)`` (eta at the skeleton
+        point's anchor, seed ``seed + 17``), so the line wanders by at most
+        ``wobble`` pixels and all the pixels of a cross-section move together.
+    wobble_rotation : amount >= 0 in radians: the footprint turns by
+        ``wobble_rotation * (2 eta - 1)`` (seed ``seed + 19``); visible with
+        non-round footprints ('square', 'rough', images).
+    The noises use ``noise_scale`` and ``octaves``; every amount at 0 gives
+    exactly the image without it.
     Returns (H, W, 4) float32 premultiplied RGBA in [0, 1].
     """
     H, W = profiles.offset.shape
-    for name, amt in (("paper", paper), ("interruptions", interruptions)):
+    for name, amt in (("paper", paper), ("interruptions", interruptions),
+                      ("color_jitter", color_jitter)):
         if not (0 <= amt <= 1):
             raise ValueError(f"{name} must be in [0, 1]; got {amt!r}")
+    for name, amt in (("wobble", wobble), ("wobble_rotation", wobble_rotation)):
+        if not (np.isfinite(amt) and amt >= 0):
+            raise ValueError(f"{name} must be finite and >= 0; got {amt!r}")
     if not (np.isfinite(size) and size > 0):
         raise ValueError(f"size must be finite and > 0; got {size!r}")
+    fp = _footprint(footprint)
     w = weights(profiles, mode, **weight_args)
     valid = profiles.valid & (w > 0)
-    sc, sr = _skeleton(profiles)
     if anchor is not None:
         A = np.asarray(anchor, np.float64)
         if A.ndim != 3 or A.shape[:2] != (H, W) or A.shape[2] not in (1, 2, 3):
             raise ValueError(f"anchor must have shape ({H}, {W}, D), D in 1..3; got {A.shape}")
-    if interruptions > 0:
+    if scale_with_height is not None and scale_with_height <= 0:
+        raise ValueError(f"scale_with_height must be > 0; got {scale_with_height!r}")
+    # Everything per pixel is evaluated on the pixels that can draw: w only
+    # decreases below (interruptions), and inactive pixels splat nothing.
+    dirs = np.asarray(profiles.direction, _F32)
+    scale = _F32(size)
+    if scale_with_height is not None:
+        scale = _F32(size) * np.clip(profiles.height / _F32(scale_with_height), 0, 1)
+    s_full = np.broadcast_to(np.asarray(scale, _F32), (H, W))
+    idx = np.flatnonzero(w > _W_MIN)
+    sa = s_full.reshape(-1)[idx]
+    tx = dirs[..., 0].reshape(-1)[idx]
+    ty = dirs[..., 1].reshape(-1)[idx]
+    with np.errstate(invalid="ignore"):
+        keep = np.flatnonzero(np.isfinite(sa) & (sa > 0) & np.isfinite(tx) & np.isfinite(ty))
+    if keep.size < idx.size:
+        idx, sa, tx, ty = idx[keep], sa[keep], tx[keep], ty[keep]
+    wa = w.reshape(-1)[idx]
+    rr = (idx // W).astype(_F32)
+    cc = (idx % W).astype(_F32)
+    off = np.asarray(profiles.offset, _F32).reshape(-1)[idx]
+    sc = cc + off * tx                      # skeleton point (col, row)
+    sr = rr - off * ty
+    del rr, cc, off
+
+    def noise(sd):
         if anchor is None:
             coords = np.stack((sc, -sr), axis=-1)
         else:
             coords = _nearest(A, sr, sc)
-        eta = value_noise(coords, scale=noise_scale, octaves=octaves, seed=seed)
-        w = w * (1 - interruptions + interruptions * eta)
+        return value_noise(coords, scale=noise_scale, octaves=octaves, seed=sd)
+
+    if interruptions > 0:
+        eta = noise(seed)
+        wa = wa * (1 - interruptions + interruptions * eta)
+        keep = np.flatnonzero(wa > _W_MIN)
+        idx, wa, tx, ty, sc, sr = idx[keep], wa[keep], tx[keep], ty[keep], sc[keep], sr[keep]
+        sa = sa[keep]
     # colour
+    const = None
     if ramp is not None:
         rp = np.asarray(ramp, _F32)
         if rp.ndim != 2 or rp.shape[1] != 3 or rp.shape[0] < 1:
@@ -306,11 +466,12 @@ def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
             lo, hi = (float(hv[valid].min()), float(hv[valid].max())) if valid.any() else (0.0, 1.0)
         else:
             lo, hi = map(float, ramp_range)
-        t = np.clip((hv - lo) / max(hi - lo, 1e-12), 0, 1) * (rp.shape[0] - 1)
+        t = np.clip((np.asarray(hv).reshape(-1)[idx] - lo) / max(hi - lo, 1e-12), 0, 1) \
+            * (rp.shape[0] - 1)
         i0 = np.minimum(np.floor(t).astype(int), rp.shape[0] - 1)
         i1 = np.minimum(i0 + 1, rp.shape[0] - 1)
         ft = (t - i0)[..., None].astype(_F32)
-        col = rp[i0] * (1 - ft) + rp[i1] * ft
+        col = (rp[i0] * (1 - ft) + rp[i1] * ft).astype(_F32)
     elif color_image is not None:
         ci = np.asarray(color_image, _F32)
         if ci.shape[:2] != (H, W) or ci.ndim != 3 or ci.shape[2] < 3:
@@ -319,25 +480,38 @@ def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
         col = np.stack([_bilinear(np.pad(np.nan_to_num(ci[..., ch]), 1, mode="edge"),
                                   np.nan_to_num(sr), np.nan_to_num(sc)) for ch in range(3)], -1)
     else:
-        col = np.asarray(color, _F32)
-        if col.shape != (3,):
-            raise ValueError(f"color must be an RGB triple; got shape {col.shape}")
-    scale = _F32(size)
-    if scale_with_height is not None:
-        if scale_with_height <= 0:
-            raise ValueError(f"scale_with_height must be > 0; got {scale_with_height!r}")
-        scale = _F32(size) * np.clip(profiles.height / _F32(scale_with_height), 0, 1)
-    I = splat(w, col, profiles.direction, scale, footprint)
+        const = np.asarray(color, _F32)
+        if const.shape != (3,):
+            raise ValueError(f"color must be an RGB triple; got shape {const.shape}")
+        col = const
+    if color_jitter > 0:
+        col = _jitter(np.broadcast_to(col, (idx.size, 3)), color_jitter,
+                      noise(seed + 11), noise(seed + 13))
+        const = None
+    disp = rot = None
+    if wobble > 0:
+        amt = _F32(wobble) * (2 * noise(seed + 17) - 1)
+        disp = np.stack((amt * tx, amt * ty), axis=1)
+    if wobble_rotation > 0:
+        rot = (_F32(wobble_rotation) * (2 * noise(seed + 19) - 1)).astype(_F32)
+    planes = _accumulate(H, W, idx, wa, col, tx, ty, sa, fp, disp, rot, sparse=True)
+    on, V = _rgba_sparse(planes, const)       # the image is 0 outside ``on``
     if paper > 0:
         if anchor is None:
-            rows, cols = np.mgrid[0:H, 0:W]
-            coords = np.stack((cols, -rows), axis=-1).astype(np.float64)
+            coords = np.stack((on % W, -(on // W)), axis=-1).astype(np.float64)
             eta = value_noise(coords, scale=noise_scale, octaves=octaves, seed=seed + 7)
         else:
-            eta = value_noise(A, scale=noise_scale, octaves=octaves, seed=seed + 7)
-            eta[~np.all(np.isfinite(A), axis=2)] = 1
-        I *= (1 - paper + paper * eta)[..., None]
-    return tone_map(I, exposure)
+            Af = A.reshape(-1, A.shape[2])[on]
+            eta = value_noise(Af, scale=noise_scale, octaves=octaves, seed=seed + 7)
+            eta[~np.all(np.isfinite(Af), axis=1)] = 1
+        V *= (1 - paper + paper * eta)[..., None]
+    np.maximum(V, 0, out=V)
+    if exposure != 1:
+        V *= _F32(exposure)
+    _tone_map_inplace(V.reshape(-1, 1, 4))
+    I = np.zeros((H, W, 4), _F32)
+    I.reshape(-1, 4)[on] = V
+    return I
 
 
 def composite(layers, background=(1.0, 1.0, 1.0)):
@@ -368,31 +542,39 @@ def composite(layers, background=(1.0, 1.0, 1.0)):
 # helpers
 
 
-def _skeleton(p):
-    H, W = p.offset.shape
-    rows, cols = np.mgrid[0:H, 0:W].astype(_F32)
-    sc = cols + p.offset * p.direction[..., 0]
-    sr = rows - p.offset * p.direction[..., 1]
-    return sc, sr
+_RIM_TOL = 1e-3     # relative band around a disk's rim where the footprint is evaluated
 
 
-def _nearest(A, sr, sc):
-    H, W = A.shape[:2]
-    ri = np.clip(np.rint(np.nan_to_num(sr)), 0, H - 1).astype(int)
-    ci = np.clip(np.rint(np.nan_to_num(sc)), 0, W - 1).astype(int)
-    return A[ri, ci]
+class _Footprint:
+    """fn(u, v) -> float32 in [0, 1]; support: radius (in footprint units)
+    outside which fn is 0 for unit directions, None if unknown; disk: the
+    'disk' footprint (rotation invariant); binary: fn is 0 or 1."""
+
+    __slots__ = ("fn", "support", "disk", "binary")
+
+    def __init__(self, fn, support, disk=False, binary=False):
+        self.fn, self.support, self.disk, self.binary = fn, support, disk, binary
 
 
-def _footprint_fn(fp):
+def _footprint(fp):
+    if isinstance(fp, _Footprint):
+        return fp
+    if isinstance(fp, ProceduralFootprint):
+        return _Footprint(fp, fp.support, binary=fp.falloff == 0 and fp.roughness == 0)
     if callable(fp):
         def f(u, v):
             return np.clip(np.nan_to_num(np.asarray(fp(u, v), _F32)), 0, 1)
-        return f
+        return _Footprint(f, None)
     if isinstance(fp, str):
         if fp == "disk":
-            return lambda u, v: ((u * u + v * v) <= 0.25).astype(_F32)
+            return _Footprint(lambda u, v: ((u * u + v * v) <= 0.25).astype(_F32), 0.5,
+                              disk=True, binary=True)
         if fp == "square":
-            return lambda u, v: ((np.abs(u) <= 0.5) & (np.abs(v) <= 0.5)).astype(_F32)
+            return _Footprint(
+                lambda u, v: ((np.abs(u) <= 0.5) & (np.abs(v) <= 0.5)).astype(_F32),
+                float(np.sqrt(0.5)), binary=True)
+        if fp in _PROCEDURAL:
+            return _footprint(procedural_footprint(**_PROCEDURAL[fp]))
         raise ValueError(f"footprint must be one of {FOOTPRINTS}, an array or a callable; got {fp!r}")
     img = np.asarray(fp, _F32)
     if img.ndim != 2 or img.shape[0] < 1 or img.shape[1] < 1:
@@ -409,4 +591,186 @@ def _footprint_fn(fp):
         cols = (u + 0.5) * fw - 0.5
         rows = (0.5 - v) * fh - 0.5
         return np.where(inside, _bilinear(pad, rows, cols), 0).astype(_F32)
-    return f
+    return _Footprint(f, float(np.sqrt(0.5)))
+
+
+def _accumulate(H, W, idx, wa, col, tx, ty, sa, fp, disp=None, rot=None, sparse=False):
+    """Sum of the brushes of the active pixels (flat indices ``idx``, weights
+    ``wa`` > 0, colours ``col`` (N, 3) or one (3,) colour, unit directions
+    (tx, ty), scales ``sa`` (N,), optional displacement (N, 2) and rotation
+    (N,)). Returns [R, G, B, A] (premultiplied) (H, W) float32 planes for
+    per-pixel colours, [A] for one colour. With ``sparse``: (on, [values])
+    instead, ``on`` the flat indices of the pixels with A != 0 (the planes
+    are 0 elsewhere) and the planes' values there.
+
+    Loop over the integer offsets o of the footprint's circumscribed circle
+    (in the same order as the reference implementation, so every output
+    pixel adds its terms in the same order); each offset splats, with one
+    scatter per plane into a padded accumulator (no bounds tests), only the
+    pixels whose footprint can reach o: pixels are sorted by decreasing
+    scale so these are a prefix. A 'disk' without displacement is not
+    evaluated at all, except on its rim (|o| within 0.1 % of scale / 2)
+    where the reference formula decides.
+    """
+    per_pixel = np.ndim(col) == 2
+    n_planes = 4 if per_pixel else 1
+    N = idx.size
+    if N == 0:
+        if sparse:
+            return np.zeros(0, np.intp), [np.zeros(0, _F32) for _ in range(n_planes)]
+        return [np.zeros((H, W), _F32) for _ in range(n_planes)]
+    smax = float(sa.max())
+    if smax > max(H, W):
+        raise ValueError(
+            f"footprint of {smax:g} px is larger than the {H}x{W} image; lower scale or size")
+    if rot is not None:
+        cr, sr_ = np.cos(rot).astype(_F32), np.sin(rot).astype(_F32)
+        tx, ty = tx * cr - ty * sr_, tx * sr_ + ty * cr
+    dmax = 0.0
+    if disp is not None:
+        dmax = float(np.sqrt(disp[:, 0] ** 2 + disp[:, 1] ** 2).max())
+    n2 = tx * tx + ty * ty
+    unit = bool(np.abs(n2 - 1).max() <= 1e-5)
+    if sa.min() != sa.max():
+        order = np.argsort(-sa, kind="stable")
+        idx, wa, tx, ty, sa = idx[order], wa[order], tx[order], ty[order], sa[order]
+        if per_pixel:
+            col = col[order]
+        if disp is not None:
+            disp = disp[order]
+    neg_s = -sa                                           # ascending
+    R = int(np.ceil(smax * np.sqrt(0.5) + 0.5 + dmax))
+    Hp, Wp = H + 2 * R, W + 2 * R
+    acc = [np.zeros(Hp * Wp, _F32) for _ in range(n_planes)]
+    base = (idx // W + R) * Wp + (idx % W + R)
+    vals = [col[:, 0] * wa, col[:, 1] * wa, col[:, 2] * wa, wa] if per_pixel else [wa]
+    nty = -ty
+    if disp is not None:
+        dx, dy = disp[:, 0], disp[:, 1]
+    restrict = unit and fp.support is not None
+    fast_disk = fp.disk and disp is None and unit
+
+    def count_ge(x):                    # pixels with scale >= x (a prefix)
+        return int(np.searchsorted(neg_s, _F32(-x), side="right"))
+
+    def count_gt(x):                    # pixels with scale > x
+        return int(np.searchsorted(neg_s, _F32(-x), side="left"))
+
+    def add(t, sel=None, fv=None):
+        for a, v in zip(acc, vals):
+            if sel is None:
+                a[t] += v[:t.size]
+            elif fv is None:
+                a[t] += v[sel]
+            else:
+                a[t] += v[sel] * fv
+
+    for dr in range(-R, R + 1):
+        for dc in range(-R, R + 1):
+            d2 = dr * dr + dc * dc
+            if d2 > (R + 0.5) ** 2:
+                continue
+            ox, oy = _F32(dc), _F32(-dr)
+            shift = dr * Wp + dc
+            n = N
+            if restrict:
+                lo = (np.sqrt(d2) - dmax) / fp.support
+                if lo > 0:
+                    n = count_ge(lo * (1 - _RIM_TOL) - 1e-6)
+            if n == 0:
+                continue
+            if fast_disk:
+                n_in = count_gt(np.sqrt(4.0 * d2 / (1 - _RIM_TOL))) if d2 else n
+                n_rim = min(n, count_ge(np.sqrt(4.0 * d2 / (1 + _RIM_TOL))))
+                n_in = min(n_in, n_rim)
+                if n_in:
+                    add(base[:n_in] + shift)
+                if n_rim > n_in:
+                    sl = slice(n_in, n_rim)
+                    u = (ox * nty[sl] + oy * tx[sl]) / sa[sl]
+                    v = (ox * tx[sl] + oy * ty[sl]) / sa[sl]
+                    sel = np.flatnonzero((u * u + v * v) <= 0.25)
+                    if sel.size:
+                        sel += n_in
+                        add(base[sel] + shift, sel)
+                continue
+            sl = slice(0, n)
+            if disp is None:
+                u = (ox * nty[sl] + oy * tx[sl]) / sa[sl]
+                v = (ox * tx[sl] + oy * ty[sl]) / sa[sl]
+            else:
+                ex, ey = ox - dx[sl], oy - dy[sl]
+                u = (ex * nty[sl] + ey * tx[sl]) / sa[sl]
+                v = (ex * tx[sl] + ey * ty[sl]) / sa[sl]
+            fv = fp.fn(u, v)
+            sel = np.flatnonzero(fv > 0)
+            if sel.size == 0:
+                continue
+            add(base[sel] + shift, sel, None if fp.binary else fv[sel])
+    if sparse:
+        on = np.flatnonzero(acc[-1].reshape(Hp, Wp)[R:R + H, R:R + W])
+        pidx = (on // W + R) * Wp + (on % W + R)
+        return on, [a[pidx] for a in acc]
+    return [a.reshape(Hp, Wp)[R:R + H, R:R + W].copy() for a in acc]
+
+
+def _rgba(planes, const):
+    """(H, W, 4) premultiplied RGBA from [R, G, B, A] planes, or from [A] and
+    one colour ``const`` (rgb = const * A)."""
+    A = planes[-1]
+    H, W = A.shape
+    I = np.empty((H, W, 4), _F32)
+    I[..., 3] = A
+    if len(planes) == 4:
+        for ch in range(3):
+            I[..., ch] = planes[ch]
+    else:
+        for ch in range(3):
+            np.multiply(A, _F32(const[ch]), out=I[..., ch])
+    return I
+
+
+def _rgba_sparse(planes, const):
+    """(on, V): V (n, 4) premultiplied RGBA at the flat pixels ``on``, from
+    sparse [R, G, B, A] or [A] and one colour ``const``."""
+    on, vals = planes
+    V = np.empty((on.size, 4), _F32)
+    V[:, 3] = vals[-1]
+    if len(vals) == 4:
+        for ch in range(3):
+            V[:, ch] = vals[ch]
+    else:
+        for ch in range(3):
+            np.multiply(vals[-1], _F32(const[ch]), out=V[:, ch])
+    return on, V
+
+
+def _jitter(col, amount, eta_h, eta_v):
+    """Colour variation of f_p: hue turned about the grey axis by
+    ``amount * (eta_h - 1/2) * pi``, value moved toward white (or black) by
+    ``amount * (eta_v - 1/2)``; clipped to [0, max(1, colour)]."""
+    col = np.asarray(col, _F32)
+    top = max(1.0, float(col.max())) if col.size else 1.0
+    a = (_F32(amount * np.pi) * (eta_h - _F32(0.5))).astype(_F32)
+    ca, sa = np.cos(a)[:, None], np.sin(a)[:, None]
+    r, g, b = col[:, 0], col[:, 1], col[:, 2]
+    cross = np.stack((g - b, b - r, r - g), axis=1) * _F32(1 / np.sqrt(3))
+    mean = ((r + g + b) / 3)[:, None]
+    out = col * ca + cross * sa + mean * (1 - ca)
+    dv = (_F32(amount) * (eta_v - _F32(0.5)))[:, None]
+    out = np.where(dv > 0, out + (1 - out) * dv, out * (1 + dv))
+    return np.clip(out, 0, top).astype(_F32)
+
+
+def _nearest(A, sr, sc):
+    H, W = A.shape[:2]
+    ri = np.clip(np.rint(np.nan_to_num(sr)), 0, H - 1).astype(int)
+    ci = np.clip(np.rint(np.nan_to_num(sc)), 0, W - 1).astype(int)
+    return A[ri, ci]
+
+
+#: Parameters of the named procedural footprints.
+_PROCEDURAL = {
+    "soft": dict(falloff=0.5),
+    "rough": dict(falloff=0.15, roughness=0.35, seed=0),
+}

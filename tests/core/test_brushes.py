@@ -230,3 +230,170 @@ def test_bad_inputs():
     q.height[0, 0] = np.nan
     out = render(q, "pencil", size=3.0)
     assert np.all(np.isfinite(out)) and out[..., 3].max() == 0
+
+
+# ---------------------------------------------------------------------------
+# fast splatting paths, colour jitter, wobble, procedural footprints (8.1, 8.3)
+
+
+@pytest.mark.parametrize("scale_with_height", [None, 0.8])
+@pytest.mark.parametrize("size", [1.0, 4.0, 5.0, 10.0])
+def test_disk_fast_path_matches_the_evaluated_footprint(size, scale_with_height):
+    """'disk' is splatted without evaluating the footprint away from its rim;
+    the same disk as a callable is evaluated everywhere: same bits."""
+    h, d, _, r = wavy(81)
+    p = extract_profiles(h, d)
+    kw = dict(size=size, scale_with_height=scale_with_height, color=(0.3, 0.6, 0.9))
+    fast = render(p, "pencil", **kw)
+    slow = render(p, "pencil", footprint=lambda u, v: (u * u + v * v) <= 0.25, **kw)
+    assert fast[..., 3].max() > 0
+    assert np.array_equal(fast, slow)
+
+
+def test_amounts_zero_give_exactly_the_plain_image():
+    h, d, anchor, _ = wavy(81)
+    p = extract_profiles(h, d)
+    for fp in ("disk", "square", "rough"):
+        plain = render(p, "pencil", size=4.0, footprint=fp, anchor=anchor, color=(0.7, 0.2, 0.1))
+        zero = render(p, "pencil", size=4.0, footprint=fp, anchor=anchor, color=(0.7, 0.2, 0.1),
+                      color_jitter=0.0, wobble=0.0, wobble_rotation=0.0)
+        assert np.array_equal(plain, zero)
+
+
+def test_color_jitter_changes_colour_but_not_alpha():
+    h, d, anchor, r = wavy(121)
+    p = extract_profiles(h, d)
+    base = (0.8, 0.3, 0.1)
+    plain = render(p, "pencil", size=3.0, color=base, anchor=anchor, noise_scale=6.0)
+    jit = render(p, "pencil", size=3.0, color=base, anchor=anchor, noise_scale=6.0,
+                 color_jitter=0.8)
+    assert np.array_equal(jit[..., 3], plain[..., 3])               # alpha and positions
+    on = jit[..., 3] > 0.05
+    assert on.sum() > 500
+    ratio = jit[on, :3] / jit[on, 3:4]
+    assert np.allclose(plain[on, :3] / plain[on, 3:4], base, atol=1e-5)
+    assert np.abs(ratio - base).max() > 0.1                         # the colour varies
+    assert ratio.std(axis=0).max() > 0.02
+    assert jit.min() >= 0 and jit.max() <= 1
+    assert np.all(jit[..., :3] <= jit[..., 3:4] + 1e-6)             # still premultiplied
+    # Coherent: neighbouring pixels of a line have close colours.
+    a = render(p, "ink", size=3.0, color=base, anchor=anchor, noise_scale=6.0, color_jitter=1.0)
+    m = (a[..., 3] > 0)[:, :-1] & (a[..., 3] > 0)[:, 1:]
+    assert np.median(np.abs(a[:, :-1, :3] - a[:, 1:, :3]).max(axis=2)[m]) < 0.05
+    # A black line gets lighter, never darker; deterministic given the seed.
+    b = render(p, "ink", size=3.0, anchor=anchor, color_jitter=1.0)
+    assert b[..., :3].max() > 0.1 and np.array_equal(b[..., 3], render(p, "ink", size=3.0)[..., 3])
+    assert np.array_equal(b, render(p, "ink", size=3.0, anchor=anchor, color_jitter=1.0))
+    assert not np.array_equal(b, render(p, "ink", size=3.0, anchor=anchor, color_jitter=1.0, seed=5))
+
+
+def test_jitter_and_wobble_follow_the_surface_no_shower_door():
+    h, d, anchor, _ = wavy(121)
+    dx, dy = 3, -2
+    h2, d2, anchor2, _ = wavy(121, shift=(dx, dy))
+    args = dict(size=4.0, footprint="rough", color=(0.2, 0.5, 0.8), color_jitter=1.0,
+                wobble=2.0, wobble_rotation=0.8, noise_scale=6.0)
+    a = render(extract_profiles(h, d), "pencil", anchor=anchor, **args)
+    b = render(extract_profiles(h2, d2), "pencil", anchor=anchor2, **args)
+    sa = a[20:100, 20:100]
+    sb = b[20 - dy:100 - dy, 20 + dx:100 + dx]
+    assert np.abs(sa).max() > 0.2
+    assert np.allclose(sa, sb, atol=1e-5)
+    plain = render(extract_profiles(h, d), "pencil", anchor=anchor, size=4.0, footprint="rough",
+                   color=(0.2, 0.5, 0.8), noise_scale=6.0)
+    assert np.abs(plain - a).max() > 0.1
+
+
+def brute_distance(src, dst):
+    """For every True pixel of src, the distance to the nearest True of dst."""
+    ps = np.argwhere(src).astype(float)
+    pd = np.argwhere(dst).astype(float)
+    out = np.empty(len(ps))
+    for i in range(0, len(ps), 256):
+        q = ps[i:i + 256]
+        out[i:i + 256] = np.sqrt(((q[:, None] - pd[None]) ** 2).sum(-1)).min(1)
+    return out
+
+
+@pytest.mark.parametrize("amount", [1.0, 2.5])
+def test_wobble_displaces_lines_by_at_most_the_amount(amount):
+    h, d, anchor, r = wavy(101)
+    p = extract_profiles(h, d)
+    kw = dict(size=1.0, anchor=anchor, noise_scale=10.0)
+    plain = render(p, "ink", **kw)[..., 3] > 0          # size 1: the lit pixels are the active ones
+    wob = render(p, "ink", wobble=amount, **kw)[..., 3] > 0
+    assert not np.array_equal(plain, wob)
+    dist = brute_distance(wob, plain)
+    # A 1-pixel brush centred at x + delta, |delta| <= amount, lights pixels
+    # within amount + 1/2 of x.
+    assert dist.max() <= amount + 0.5 + 1e-6
+    assert dist.max() > 0.5 * amount                    # the lines do move
+    # The displacement is along the profile direction: rings stay rings.
+    rr = r[wob]
+    rings = np.array([24.78, 50.04])
+    near = rr[rr < 60]
+    assert np.min(np.abs(near[:, None] - rings[None]), 1).max() <= amount + 1.5
+
+
+def test_wobble_rotation_turns_non_round_footprints():
+    n = 31
+    p = single_pixel_profile(n, (1.0, 0.0))
+    sq = render(p, "ink", footprint="square", size=9.0)[..., 3]
+    turned = render(p, "ink", footprint="square", size=9.0, wobble_rotation=np.pi / 2,
+                    noise_scale=1e-3)[..., 3]
+    assert turned.sum() > 0 and not np.array_equal(sq, turned)
+    assert abs(turned.sum() - sq.sum()) <= 0.25 * sq.sum()         # same area, turned
+    disk = render(p, "ink", size=9.0)[..., 3]
+    assert np.array_equal(disk, render(p, "ink", size=9.0, wobble_rotation=1.0)[..., 3])
+
+
+def test_procedural_footprints():
+    assert {"soft", "rough"} <= set(brushes.FOOTPRINTS)
+    n = 41
+    p = single_pixel_profile(n, (1.0, 0.0))
+    row, col = np.mgrid[0:n, 0:n]
+    rad = np.hypot(col - n // 2, row - n // 2)
+    soft = render(p, "ink", footprint="soft", size=20.0)[..., 3]
+    assert soft[n // 2, n // 2] == 1
+    assert np.all(soft[rad > 10] == 0) and np.all(soft[rad < 4.9] == 1)
+    mid = soft[(rad > 5.5) & (rad < 9.5)]
+    assert np.all((mid > 0) & (mid < 1))
+    assert np.all(np.diff(soft[n // 2, n // 2:]) <= 0)                # falls off outward
+    rough = render(p, "ink", footprint="rough", size=20.0)[..., 3]
+    disk = render(p, "ink", footprint="disk", size=20.0)[..., 3]
+    assert np.all(rough[rad > 10] == 0) and rough[n // 2, n // 2] == 1
+    assert (rough > 0).sum() < 0.95 * (disk > 0).sum()                 # bitten edges
+    f = brushes.procedural_footprint(falloff=0.0, roughness=0.5, seed=3)
+    u = np.linspace(-0.5, 0.5, 101, dtype=np.float32)
+    U, V = np.meshgrid(u, u)
+    a = f(U, V)
+    assert set(np.unique(a).tolist()) <= {0.0, 1.0}
+    assert np.array_equal(a, brushes.procedural_footprint(falloff=0.0, roughness=0.5, seed=3)(U, V))
+    assert not np.array_equal(a, brushes.procedural_footprint(falloff=0.0, roughness=0.5, seed=4)(U, V))
+    out = render(p, "ink", footprint=f, size=20.0)[..., 3]
+    assert out.sum() > 0 and np.all(out[rad > 10] == 0)
+    for bad in (dict(falloff=-0.1), dict(falloff=float("nan")), dict(roughness=1.0),
+                dict(roughness=-1)):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            brushes.procedural_footprint(**bad)
+
+
+def test_noise_amount_validation_names_the_argument():
+    p = single_pixel_profile(21, (1.0, 0.0))
+    for name, bad in (("color_jitter", -0.1), ("color_jitter", 1.5), ("color_jitter", np.nan),
+                      ("wobble", -1.0), ("wobble", np.nan), ("wobble", np.inf),
+                      ("wobble_rotation", -0.5), ("wobble_rotation", np.nan)):
+        with pytest.raises(ValueError, match=name):
+            render(p, "ink", **{name: bad})
+
+
+def test_render_is_deterministic_with_every_noise():
+    h, d, anchor, _ = wavy(81)
+    p = extract_profiles(h, d)
+    kw = dict(size=5.0, footprint="rough", anchor=anchor, paper=0.5, interruptions=0.5,
+              color_jitter=0.7, wobble=1.5, wobble_rotation=0.5, scale_with_height=0.9,
+              color=(0.4, 0.2, 0.6))
+    a = render(p, "pencil", **kw)
+    assert np.array_equal(a, render(p, "pencil", **kw))
+    assert np.array_equal(a, render(Profiles(**{k: np.array(v) for k, v in p.__dict__.items()}),
+                                    "pencil", **kw))
