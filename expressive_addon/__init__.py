@@ -11,10 +11,10 @@ _registered = []
 
 
 def _modules():
-    from .ui import properties, operators, line_operators, panels
+    from .ui import properties, operators, line_operators, preset_ui, panels
     from .blender import render_hooks, frame_refresh, shape_picking
-    return (properties, operators, line_operators, panels, render_hooks, frame_refresh,
-            shape_picking)
+    return (properties, operators, line_operators, preset_ui, panels, render_hooks,
+            frame_refresh, shape_picking)
 
 
 def _unregister_at_exit():

@@ -173,7 +173,9 @@ def apply_style(obj, style_id, object_space=False):
         protected = False
         if old is not None and old.get(STYLE_KEY):  # restyle: start from the original
             protected = bool(old.get(FAKE_KEY))
-            old = bpy.data.materials.get(old.get(ORIGINAL_KEY, "")) or old
+            # An empty original name: the slot had no material before the first style.
+            orig_name = old.get(ORIGINAL_KEY, "")
+            old = bpy.data.materials.get(orig_name) if orig_name else None
         new = styled_copy(old, style_id, object_space)
         slot.material = new
         if old is not None and old.users == 0:

@@ -14,6 +14,11 @@ class EXPRESSIVE_PT_main(_RenderPanel, bpy.types.Panel):
     bl_label = "Expressive"
     bl_idname = "EXPRESSIVE_PT_main"
 
+    def draw_header_preset(self, context):
+        row = self.layout.row(align=True)
+        row.menu("EXPRESSIVE_MT_presets", text="Presets", icon='PRESET')
+        row.operator("expressive.preset_save", text="", icon='ADD')
+
     def draw(self, context):
         layout = self.layout
         if context.scene.camera is None:

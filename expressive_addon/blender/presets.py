@@ -1,0 +1,96 @@
+"""Presets in Blender: the shipped looks and the user's own, through Blender's preset menus.
+
+Shipped presets live in ``expressive_addon/presets/*.json``; presets the
+user saves go to ``<user scripts>/presets/expressive_rendering/``. Both are
+listed by a preset menu (``Menu.path_menu``, as Blender's own presets are),
+but the files are JSON checked by :mod:`core.presets`, never Python to run.
+Applying a preset sets the scene's Expressive settings, replaces the line
+layers, and gives the chosen meshes the preset's style as *copies* of their
+materials (Restore Original Materials undoes it).
+"""
+
+import os
+
+import bpy
+
+from ..core import presets as core_presets
+from . import materials
+
+SHIPPED_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "presets")
+USER_SUBDIR = os.path.join("presets", "expressive_rendering")
+
+
+def user_dir(create=False):
+    return bpy.utils.user_resource('SCRIPTS', path=USER_SUBDIR, create=create)
+
+
+def search_dirs():
+    dirs = [SHIPPED_DIR]
+    u = user_dir()
+    if u and os.path.isdir(u):
+        dirs.append(u)
+    return dirs
+
+
+def style_ids():
+    return {sid for sid, _g, _st in materials.styles()}
+
+
+def load(path):
+    return core_presets.load(path, styles=style_ids())
+
+
+def shipped():
+    """``{name: path}`` of the shipped presets."""
+    out = {}
+    for f in sorted(os.listdir(SHIPPED_DIR)):
+        if f.endswith(".json"):
+            out[load(os.path.join(SHIPPED_DIR, f)).name] = os.path.join(SHIPPED_DIR, f)
+    return out
+
+
+def apply(scene, preset, objects=()):
+    """Apply a :class:`core.presets.Preset` to ``scene`` (and its style to ``objects``).
+    Returns the styled materials made."""
+    st = scene.expressive
+    for key, value in preset.settings.items():
+        setattr(st, key, value)
+    st.line_layers.clear()
+    for spec in preset.lines:
+        st.line_layers.add().from_spec(spec)
+    st.line_layer_index = max(0, len(st.line_layers) - 1)
+    made = []
+    if preset.style is not None:
+        for obj in objects:
+            if obj.type != 'MESH':
+                continue
+            for mat in materials.apply_style(obj, preset.style):
+                made.append(mat)
+                for node in mat.node_tree.nodes:
+                    if node.bl_idname != 'ShaderNodeGroup':
+                        continue
+                    for name, value in preset.style_inputs.items():
+                        sock = node.inputs.get(name)
+                        if sock is not None and hasattr(sock, "default_value"):
+                            sock.default_value = value
+    return made
+
+
+def from_scene(scene, name, description="", style=None):
+    """The scene's current look as a :class:`core.presets.Preset`."""
+    st = scene.expressive
+    settings = {}
+    for key, spec in core_presets.SETTINGS.items():
+        v = getattr(st, key)
+        settings[key] = [float(c) for c in v] if spec[0] == "color" else v
+    data = {"format": core_presets.FORMAT, "name": name, "description": description,
+            "settings": settings, "style": style, "style_inputs": {},
+            "lines": [l.to_spec().to_dict() for l in st.line_layers]}
+    for d in data["lines"]:
+        d.pop("extra", None)
+    return core_presets.parse(data, styles=style_ids(), where=name)
+
+
+def file_name(name):
+    safe = "".join(c if c.isalnum() or c in " -_()" else "_" for c in name).strip()
+    return (safe or "preset") + ".json"
