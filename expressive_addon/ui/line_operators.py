@@ -104,6 +104,13 @@ class EXPRESSIVE_OT_render_lines(bpy.types.Operator):
     bl_label = "Render Lines"
     bl_options = {'REGISTER'}
 
+    frames: EnumProperty(
+        name="Frames", description="Which frames to render",
+        items=[('SETTING', "As Set", "The Frames setting of the Expressive panel"),
+               ('CURRENT', "Current Frame", "The current frame only"),
+               ('RANGE', "Frame Range", "The scene's frame range")],
+        default='SETTING', options={'SKIP_SAVE'})
+
     _timer = None
 
     @classmethod
@@ -129,7 +136,7 @@ class EXPRESSIVE_OT_render_lines(bpy.types.Operator):
         self._folder = export.resolve_folder(st.output_dir)
         export.check_writable(self._folder)
         self._scene = scene
-        self._frames = export.frame_list(scene, st.frames)
+        self._frames = export.frame_list(scene, st.frames if self.frames == 'SETTING' else self.frames)
         self._overwrite = st.overwrite
         self._frame0 = scene.frame_current
         self._i, self._written, self._skipped, self._warnings = 0, 0, 0, []
@@ -267,4 +274,23 @@ CLASSES = (EXPRESSIVE_OT_line_layer_add, EXPRESSIVE_OT_line_layer_remove,
            EXPRESSIVE_OT_lines_to_compositor)
 
 
-register, unregister = bpy.utils.register_classes_factory(CLASSES)
+def _render_menu(self, context):
+    layout = self.layout
+    layout.separator()
+    layout.operator("expressive.render_lines", text="Expressive Image",
+                    icon='RENDER_STILL').frames = 'CURRENT'
+    layout.operator("expressive.render_lines", text="Expressive Animation",
+                    icon='RENDER_ANIMATION').frames = 'RANGE'
+
+
+_register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
+
+
+def register():
+    _register_classes()
+    bpy.types.TOPBAR_MT_render.append(_render_menu)
+
+
+def unregister():
+    bpy.types.TOPBAR_MT_render.remove(_render_menu)
+    _unregister_classes()

@@ -14,6 +14,9 @@ class EXPRESSIVE_PT_main(_RenderPanel, bpy.types.Panel):
     bl_label = "Expressive"
     bl_idname = "EXPRESSIVE_PT_main"
 
+    def draw_header(self, context):
+        self.layout.prop(context.scene.expressive, "enabled", text="")
+
     def draw_header_preset(self, context):
         row = self.layout.row(align=True)
         row.menu("EXPRESSIVE_MT_presets", text="Presets", icon='PRESET')
@@ -21,8 +24,29 @@ class EXPRESSIVE_PT_main(_RenderPanel, bpy.types.Panel):
 
     def draw(self, context):
         layout = self.layout
-        if context.scene.camera is None:
+        scene = context.scene
+        st = scene.expressive
+        if scene.camera is None:
             layout.label(text="The scene has no active camera", icon='ERROR')
+        if st.enabled:
+            from ..blender import render_hooks
+            col = layout.column(align=True)
+            col.label(text="Each rendered frame: %s" % ", ".join(
+                [s for s, on in (("descriptor refresh", st.refresh_descriptor),
+                                 ("lines", st.lines_on_render),
+                                 ("descriptor EXR", st.descriptor_on_render)) if on] or ["nothing"]))
+            if st.lines_on_render or st.descriptor_on_render:
+                problems = render_hooks.check_render_setup(scene)
+                for msg in problems:
+                    col.label(text=msg[:1].upper() + msg[1:], icon='ERROR')
+                if problems:
+                    col.operator("expressive.setup_render_output")
+        row = layout.row(align=True)
+        row.operator("expressive.render_lines", text="Render Image", icon='RENDER_STILL')
+        op = row.operator("expressive.render_lines", text="Render Animation",
+                          icon='RENDER_ANIMATION')
+        op.frames = 'RANGE'
+
 
 
 class EXPRESSIVE_PT_output(_RenderPanel, bpy.types.Panel):

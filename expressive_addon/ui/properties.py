@@ -10,6 +10,18 @@ def _refresh_descriptor_update(self, context):
     frame_refresh.on_toggle(self, context)
 
 
+def _enabled_update(self, context):
+    """The master toggle turns on the per-frame stages the scene uses, or all of them off."""
+    from ..blender import materials
+    if self.enabled:
+        styled = any(m.get(materials.STYLE_KEY) for m in bpy.data.materials)
+        self.refresh_descriptor = styled
+        self.lines_on_render = any(l.enabled for l in self.line_layers)
+    else:
+        self.refresh_descriptor = False
+        self.lines_on_render = False
+
+
 LINE_KINDS = [
     ('contour', "Occluding Contours", "Depth discontinuities: silhouettes and occlusions "
      "(maxima of the depth gradient, thesis table 7.1)"),
@@ -143,6 +155,7 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
         description="Folder for exported passes and descriptors; '//' is the folder of the .blend file",
         default="//expressive/",
         subtype='DIR_PATH',
+        options={'PATH_SUPPORTS_BLEND_RELATIVE'},
     )
     frames: EnumProperty(
         name="Frames",
@@ -265,6 +278,15 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
         description="Also write the descriptor (k1, k2, directions, mean, Gaussian, tensor, "
                     "singularities) as named EXR layers beside the passes",
         default=True,
+    )
+    enabled: BoolProperty(
+        name="Expressive",
+        description="Run the expressive pipeline on every frame Blender renders (Ctrl+F12, "
+                    "blender -b file.blend -a, render farms): the descriptor is refreshed before "
+                    "each frame for the styled materials, and the line layers are drawn after "
+                    "it is written. Saved in the .blend, so farms need no extra arguments",
+        default=False,
+        update=_enabled_update,
     )
     # -- lines (thesis ch. 7-8) ---------------------------------------------
     line_layers: CollectionProperty(type=ExpressiveLineLayer, name="Line Layers",

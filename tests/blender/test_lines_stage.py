@@ -266,3 +266,47 @@ def test_split_range_gives_byte_identical_frames_on_the_deforming_demo(tmp_path)
     a3 = read(os.path.join(whole, "lines_Occluding_Contours.0003.png"))[..., 3]
     assert (a1 > 0.5).sum() > 50 and (a3 > 0.5).sum() > 50
     assert np.any((a1 > 0.5) != (a3 > 0.5))
+
+
+PIPELINE = """
+import bpy, sys, expressive_addon
+expressive_addon.register()
+bpy.ops.wm.open_mainfile(filepath={blend!r})
+scene = bpy.context.scene
+assert scene.expressive.enabled and scene.expressive.lines_on_render
+bpy.ops.render.render(animation=True)      # what blender -b file.blend -a does
+expressive_addon.unregister()
+"""
+
+
+def test_expressive_toggle_drives_plain_animation_renders(lines_scene, tmp_path):
+    """The master toggle, saved in the .blend, is all a farm's blender -b -a needs."""
+    scene = lines_scene
+    add_layer('contour', size=2.0)
+    from expressive_addon.blender import render_hooks
+    render_hooks.prepare_render_setup(scene)
+    scene.expressive.enabled = True
+    assert scene.expressive.lines_on_render and not scene.expressive.refresh_descriptor
+    scene.expressive.output_dir = "//lines/"
+    scene.render.filepath = "//render/f_"
+    scene.frame_start, scene.frame_end = 3, 4
+    blend = tmp_path / "shot.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    _run(PIPELINE.format(blend=str(blend)))
+    for f in (3, 4):
+        assert (tmp_path / "render" / ("f_%04d.exr" % f)).exists()
+        assert (tmp_path / "lines" / ("lines.%04d.png" % f)).exists()
+    # Off again: the stages it turned on are off.
+    scene.expressive.enabled = False
+    assert not scene.expressive.lines_on_render and not scene.expressive.refresh_descriptor
+
+
+def test_render_menu_entries_are_removed_on_unregister():
+    import expressive_addon
+    from expressive_addon.ui import line_operators
+    expressive_addon.register()
+    try:
+        assert line_operators._render_menu in bpy.types.TOPBAR_MT_render._dyn_ui_initialize()
+    finally:
+        expressive_addon.unregister()
+    assert line_operators._render_menu not in bpy.types.TOPBAR_MT_render._dyn_ui_initialize()
