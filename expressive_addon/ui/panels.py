@@ -212,9 +212,21 @@ class EXPRESSIVE_PT_lines(_RenderPanel, bpy.types.Panel):
         layout.operator("expressive.lines_to_compositor", icon='NODE_COMPOSITING')
 
 
+class EXPRESSIVE_PT_view_layer_lines(bpy.types.Panel):
+    """The same line layers, where compositing artists look for them (View Layer tab)."""
+    bl_space_type = 'PROPERTIES'
+    bl_region_type = 'WINDOW'
+    bl_context = "view_layer"
+    bl_label = "Expressive Lines"
+    bl_idname = "EXPRESSIVE_PT_view_layer_lines"
+    bl_options = {'DEFAULT_CLOSED'}
+
+    draw = EXPRESSIVE_PT_lines.draw
+
+
 CLASSES = (EXPRESSIVE_PT_main, EXPRESSIVE_PT_descriptor, EXPRESSIVE_PT_shading,
            EXPRESSIVE_UL_line_layers, EXPRESSIVE_PT_lines, EXPRESSIVE_PT_output,
-           EXPRESSIVE_PT_object_curvature)
+           EXPRESSIVE_PT_object_curvature, EXPRESSIVE_PT_view_layer_lines)
 
 
 register, unregister = bpy.utils.register_classes_factory(CLASSES)
