@@ -28,6 +28,7 @@ outputs): about 115 MB at 1920x1080.
 from __future__ import annotations
 
 import os
+import queue
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -371,120 +372,195 @@ def extract_profiles(height, direction, singularity=None, samples=4, *, workers=
     k1f = _F32(k + 1)
 
     base = (P - 1) * Wp + (P - 1)
+    # Float32 holds the padded flat index exactly below 2^24 pixels.
+    float_index = Hp * Wp < (1 << 24)
+    Wpf, basef = _F32(Wp), _F32(base)
 
-    def sample(rf, cf, off_r, off_c):
-        """(h, gamma) bilinear at unpadded (rf + off_r, cf + off_c), complex64.
-        The position is rounded as an absolute coordinate plus one (the
-        1-pixel padded frame of the reference implementation) so that the
-        weights, hence the results, are those of :func:`_bilinear`."""
-        r = rf + off_r
+    def sample(ws, n, rf, cf, off_r, off_c, out):
+        """(h, gamma) bilinear at unpadded (rf + off_r, cf + off_c) into
+        ``out`` (complex64, real = h, imag = gamma). The position is rounded
+        as an absolute coordinate plus one (the 1-pixel padded frame of the
+        reference implementation) so that the weights, hence the results,
+        are those of :func:`_bilinear`. Scratch arrays come from ``ws``."""
+        r, c = ws.f32("r", n), ws.f32("c", n)
+        fl_r, fl_c = ws.f32("fl_r", n), ws.f32("fl_c", n)
+        np.add(rf, off_r, out=r)
         r += 1
-        c = cf + off_c
+        np.add(cf, off_c, out=c)
         c += 1
-        fl_r = np.floor(r)
-        fl_c = np.floor(c)
+        np.floor(r, out=fl_r)
+        np.floor(c, out=fl_c)
         r -= fl_r
         c -= fl_c
-        ii = fl_r.astype(np.intp)
-        ii *= Wp
-        ii += fl_c.astype(np.intp)
-        ii += base
+        ii = ws.get("ii", np.intp, n)
+        if float_index:
+            fl_r *= Wpf
+            fl_r += fl_c
+            fl_r += basef
+            np.copyto(ii, fl_r, casting="unsafe")
+        else:
+            np.copyto(ii, fl_r, casting="unsafe")
+            ii *= Wp
+            ij = ws.get("ij", np.intp, n)
+            np.copyto(ij, fl_c, casting="unsafe")
+            ii += ij
+            ii += base
         # complex64 = (h, gamma): a real weight times it is exactly the two
-        # float32 products, without NumPy's slow (N, 2) broadcasting.
-        v00 = HGc.take(ii)
+        # float32 products, without NumPy's slow (N, 2) broadcasting. Every
+        # index is inside the padded plane ('wrap' only skips the checks).
+        v00, v01 = ws.c64("v00", n), ws.c64("v01", n)
+        v10, v11 = ws.c64("v10", n), ws.c64("v11", n)
+        HGc.take(ii, out=v00, mode="wrap")
         ii += 1
-        v01 = HGc.take(ii)
+        HGc.take(ii, out=v01, mode="wrap")
         ii += Wp
-        v11 = HGc.take(ii)
+        HGc.take(ii, out=v11, mode="wrap")
         ii -= 1
-        v10 = HGc.take(ii)
-        top = v01 - v00
-        top *= c
-        top += v00
-        bot = v11 - v10
-        bot *= c
-        bot += v10
-        bot -= top
-        bot *= r
-        bot += top
-        return bot
+        HGc.take(ii, out=v10, mode="wrap")
+        np.subtract(v01, v00, out=v01)
+        v01 *= c
+        v01 += v00                      # top
+        np.subtract(v11, v10, out=out)
+        out *= c
+        out += v10                      # bottom
+        out -= v01
+        out *= r
+        out += v01
+        return out
 
-    def band(rows):
+    def band(rows, ws):
         r0, r1 = rows
-        ts = th[r0:r1]
-        tx = ts[..., 0].reshape(-1)
-        ty = ts[..., 1].reshape(-1)
+        m = (r1 - r0) * W
+        tx, ty, nrm = ws.f32("tx", m), ws.f32("ty", m), ws.f32("nrm", m)
+        np.copyto(tx.reshape(r1 - r0, W), th[r0:r1, :, 0])
+        np.copyto(ty.reshape(r1 - r0, W), th[r0:r1, :, 1])
         with np.errstate(invalid="ignore", over="ignore"):
-            nrm = np.sqrt(tx * tx + ty * ty)
-            sel = np.flatnonzero(hfin[r0:r1].reshape(-1) & np.isfinite(nrm) & (nrm > 1e-6))
-        if sel.size == 0:
+            np.multiply(tx, tx, out=nrm)
+            t2 = ws.f32("t2", m)
+            np.multiply(ty, ty, out=t2)
+            nrm += t2
+            np.sqrt(nrm, out=nrm)
+            ok, ok2 = ws.get("ok", bool, m), ws.get("ok2", bool, m)
+            np.isfinite(nrm, out=ok)
+            ok &= hfin[r0:r1].reshape(-1)
+            np.greater(nrm, 1e-6, out=ok2)
+            ok &= ok2
+        sel = np.flatnonzero(ok)
+        n = sel.size
+        if n == 0:
             return
-        nrm = nrm[sel]
-        ux = tx[sel] / nrm
-        uy = ty[sel] / nrm
-        del nrm
-        rr = sel // W
-        cc = sel - rr * W
+        ux, uy, nr = ws.f32("ux", n), ws.f32("uy", n), ws.f32("nr", n)
+        tx.take(sel, out=ux, mode="wrap")
+        ty.take(sel, out=uy, mode="wrap")
+        nrm.take(sel, out=nr, mode="wrap")
+        ux /= nr
+        uy /= nr
+        rr, cc = ws.get("rr", np.intp, n), ws.get("cc", np.intp, n)
+        np.floor_divide(sel, W, out=rr)
+        np.multiply(rr, W, out=cc)
+        np.subtract(sel, cc, out=cc)
         rr += r0
-        rf = rr.astype(_F32)
-        cf = cc.astype(_F32)
-        drow = -uy
+        rf, cf = ws.f32("rf", n), ws.f32("cf", n)
+        np.copyto(rf, rr, casting="unsafe")
+        np.copyto(cf, cc, casting="unsafe")
+        drow = ws.f32("drow", n)
+        np.negative(uy, out=drow)
         dcol = ux
         # Singularity scan at unit step; its h samples are kept for the fit.
-        hs = {0: h[r0:r1].reshape(-1)[sel]}
-        tau = np.full(sel.size, k1f, _F32)
+        hs = {i: ws.f32(f"h{i}", n) for i in range(-k, k + 1)}
+        h[r0:r1].reshape(-1).take(sel, out=hs[0], mode="wrap")
+        tau = ws.f32("tau", n)
+        tau.fill(k1f)
+        acc, offr, offc = ws.f32("acc", n), ws.f32("offr", n), ws.f32("offc", n)
+        v = ws.c64("v", n)
+        hit = ws.get("hit", bool, n)
         for sgn in (1, -1):
-            acc = np.zeros(sel.size, _F32) if scan else None
+            acc.fill(0)
             for j in range(1, k + 1):
-                v = sample(rf, cf, (sgn * j) * drow, (sgn * j) * dcol)
-                hs[sgn * j] = v.real.copy()
+                np.multiply(sgn * j, drow, out=offr)
+                np.multiply(sgn * j, dcol, out=offc)
+                sample(ws, n, rf, cf, offr, offc, v)
+                np.copyto(hs[sgn * j], v.real)
                 if scan:
                     acc += v.imag
-                    tau[(acc > GAMMA_MAX) & (tau > j)] = j
+                    np.greater(acc, GAMMA_MAX, out=hit)
+                    np.minimum(tau, _F32(j), out=tau, where=hit)
         # The image border stops sampling too: every sample stays inside.
+        ex, near, a = ws.f32("ex", n), ws.f32("near", n), ws.f32("a", n)
+        ex.fill(np.inf)
         with np.errstate(divide="ignore", invalid="ignore"):
-            ex = np.full(sel.size, np.inf, _F32)
             for dv, lim, pos in ((dcol, W - 1, cf), (drow, H - 1, rf)):
-                a = np.abs(dv)
-                near = np.minimum(pos, _F32(lim) - pos)
-                ex = np.minimum(ex, np.where(a > 1e-6, near / a, np.inf))
-        step = np.minimum(tau / k1f, ex / kf).astype(_F32)
-        del ex, tau
+                np.abs(dv, out=a)
+                np.subtract(_F32(lim), pos, out=near)
+                np.minimum(pos, near, out=near)
+                np.greater(a, 1e-6, out=hit)
+                np.divide(near, a, out=near, where=hit)
+                np.minimum(ex, near, out=ex, where=hit)
+        step = ws.f32("step", n)
+        np.divide(tau, k1f, out=step)
+        ex /= kf
+        np.minimum(step, ex, out=step)
         # Pixels whose step shrank: sample h again at i * step.
         redo = np.flatnonzero(step != 1)
         if redo.size:
+            q = redo.size
             sr = step[redo] * drow[redo]
             sc = step[redo] * dcol[redo]
             rf_, cf_ = rf[redo], cf[redo]
+            vq = np.empty(q, np.complex64)
             for i in range(1, k + 1):
                 for sgn in (1, -1):
-                    hs[sgn * i][redo] = sample(rf_, cf_, (sgn * i) * sr, (sgn * i) * sc).real
-            del sr, sc, rf_, cf_
-        del rf, cf
-        keep = np.flatnonzero(step > 1e-3)
-        if keep.size < sel.size:
+                    hs[sgn * i][redo] = sample(ws, q, rf_, cf_, (sgn * i) * sr, (sgn * i) * sc,
+                                               vq).real
+            del sr, sc, rf_, cf_, vq
+        np.greater(step, 1e-3, out=hit)
+        keep = np.flatnonzero(hit)
+        if keep.size < n:
             sel, step, ux, uy = sel[keep], step[keep], ux[keep], uy[keep]
-            hs = {i: v[keep] for i, v in hs.items()}
+            hs = {i: x[keep] for i, x in hs.items()}
+            n = keep.size
+            if n == 0:
+                return
         # Least-squares cubic in u = t / step, summed in the order i = -k..k.
+        tmp = ws.f32("tmp", n)
         coef = []
-        for m in range(4):
-            acc = hs[-k] * Pinv[m, 0]
+        for mm in range(4):
+            cm = ws.f32(f"coef{mm}", n)
+            np.multiply(hs[-k], Pinv[mm, 0], out=cm)
             for i in range(-k + 1, k + 1):
-                acc += Pinv[m, i + k] * hs[i]
-            coef.append(acc)
-        del hs
+                np.multiply(Pinv[mm, i + k], hs[i], out=tmp)
+                cm += tmp
+            coef.append(cm)
         a, b, c, d = coef
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            disc = b * b - 3 * a * c
-            sq = np.sqrt(np.maximum(disc, 0))
-            den = sq - b
-            scale = np.abs(a) + np.abs(b) + np.abs(c) + np.abs(d) + _F32(_TINY)
-            ok = (disc > 0) & (den > 1e-6 * scale)
-            um = np.where(ok, c / np.where(ok, den, 1), 0).astype(_F32)
-            ok &= np.abs(um) <= k
+            disc, sq, den = ws.f32("disc", n), ws.f32("sq", n), ws.f32("den", n)
+            np.multiply(b, b, out=disc)
+            np.multiply(3, a, out=tmp)
+            tmp *= c
+            disc -= tmp
+            np.maximum(disc, 0, out=sq)
+            np.sqrt(sq, out=sq)
+            np.subtract(sq, b, out=den)
+            scale = ws.f32("scale", n)
+            np.abs(a, out=scale)
+            for x in (b, c, d):
+                np.abs(x, out=tmp)
+                scale += tmp
+            scale += _F32(_TINY)
+            okf = ws.get("okf", bool, n)
+            np.greater(disc, 0, out=okf)
+            scale *= 1e-6
+            np.greater(den, scale, out=hit[:n])
+            okf &= hit[:n]
+            um = ws.f32("um", n)
+            um.fill(0)
+            np.divide(c, den, out=um, where=okf)
+            np.abs(um, out=tmp)
+            np.less_equal(tmp, k, out=hit[:n])
+            okf &= hit[:n]
         gi = sel + r0 * W                         # flat image index
         out_s.reshape(-1)[gi] = step
-        okk = np.flatnonzero(ok)
+        okk = np.flatnonzero(okf)
         if okk.size == 0:
             return
         um = um[okk]
@@ -499,7 +575,7 @@ def extract_profiles(height, direction, singularity=None, samples=4, *, workers=
         od[gi, 1] = uy[okk]
         out_v.reshape(-1)[gi] = True
 
-    _run_bands(band, H, W, nw)
+    _run_bands(band, H, W, nw, workspaces=True)
     return Profiles(offset=out_off, height=out_h, curvature=out_c, step=out_s,
                     direction=out_d, valid=out_v)
 
@@ -537,21 +613,56 @@ def _resolve_workers(workers):
     return workers
 
 
-def _run_bands(fn, H, W, workers):
+class _Workspace:
+    """Scratch arrays reused from band to band (named, grown on demand):
+    fresh large temporaries cost a page fault per 4 kB in NumPy, more than
+    most of the arithmetic done on them."""
+
+    def __init__(self):
+        self._a = {}
+
+    def get(self, name, dtype, n):
+        a = self._a.get(name)
+        if a is None or a.size < n or a.dtype != dtype:
+            a = self._a[name] = np.empty(max(n, 1), dtype)
+        return a[:n]
+
+    def f32(self, name, n):
+        return self.get(name, _F32, n)
+
+    def c64(self, name, n):
+        return self.get(name, np.complex64, n)
+
+
+def _run_bands(fn, H, W, workers, workspaces=False):
     """Call ``fn((r0, r1))`` on bands of rows covering [0, H), about
     ``_BAND_PIXELS`` pixels each, on ``workers`` threads (NumPy releases the
-    GIL in its loops). ``fn`` must write only its own rows: the result is
-    then independent of the bands and the threads."""
+    GIL in its loops); with ``workspaces``, ``fn((r0, r1), ws)`` with a
+    :class:`_Workspace` of its thread. ``fn`` must write only its own rows:
+    the result is then independent of the bands and the threads."""
     rows = max(1, -(-_BAND_PIXELS // max(W, 1)))
     bands = [(r, min(r + rows, H)) for r in range(0, H, rows)]
-    if workers <= 1 or len(bands) < 2:
-        for b in bands:
-            fn(b)
-        return
-    with ThreadPoolExecutor(min(workers, len(bands))) as pool:
-        for _ in pool.map(fn, bands):
-            pass
+    nw = max(1, min(workers, len(bands)))
+    if workspaces:
+        free = queue.SimpleQueue()
+        for _ in range(nw):
+            free.put(_Workspace())
 
+        def call(b):
+            ws = free.get()
+            try:
+                fn(b, ws)
+            finally:
+                free.put(ws)
+    else:
+        call = fn
+    if nw == 1:
+        for b in bands:
+            call(b)
+        return
+    with ThreadPoolExecutor(nw) as pool:
+        for _ in pool.map(call, bands):
+            pass
 
 def _bilinear(padded, rows, cols):
     """Bilinear lookup in a 1-pixel padded plane at unpadded (row, col),
