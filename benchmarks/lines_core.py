@@ -1,7 +1,8 @@
 """Timing of one line layer in pure NumPy (thesis chapters 7-8).
 
 Run: ``python benchmarks/lines_core.py [--repeat N] [--sizes 1024x768,1920x1080]
-[--iterations 0,10,30] [--kinds contour,ridge] [--modes ink,pencil]``
+[--iterations 0,10,30] [--kinds contour,ridge] [--modes ink,pencil]
+[--workers K] [--cpu]``
 
 Scene (synthetic, float32): three spheres in front of a plane carrying
 overlapping bumps and concentric rings; the spheres' outlines against the
@@ -21,11 +22,18 @@ time (ms) over ``--repeat`` runs of each stage:
 * layer MODE   the sum of the four: one full line layer.
 
 It also prints the diffusion alone (``descriptor.diffuse`` on the first-order
-field, the part of ``features`` that this module does not own) and the
-number of active (splatted) pixels.
+field with the same thread count, the part of ``features`` that
+``lines.py`` does not own) and the number of active (splatted) ink pixels.
+
+``--workers K`` passes ``workers=K`` to features, singularity and
+extract_profiles (default: their own default, all cores; versions without
+the keyword ignore it). ``--cpu`` reports process CPU time (all threads)
+instead of wall time: steadier on a shared machine, but it counts both
+cores when threads run.
 """
 
 import argparse
+import inspect
 import os
 import statistics
 import sys
@@ -86,14 +94,21 @@ def scene(h, w):
     return n.astype(np.float32), depth.astype(np.float32)
 
 
+CLOCK = time.perf_counter
+
+
 def median_ms(fn, repeat):
     t = []
     out = None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         out = fn()
-        t.append(time.perf_counter() - t0)
+        t.append(CLOCK() - t0)
     return statistics.median(t) * 1e3, out
+
+
+def takes_workers(fn):
+    return "workers" in inspect.signature(fn).parameters
 
 
 def main():
@@ -105,13 +120,23 @@ def main():
     ap.add_argument("--modes", default="ink,pencil")
     ap.add_argument("--footprint", default="disk")
     ap.add_argument("--size", type=float, default=10.0, help="footprint size in pixels")
+    ap.add_argument("--workers", type=int, default=None, help="threads (default: library default)")
+    ap.add_argument("--cpu", action="store_true", help="process CPU time instead of wall time")
     args = ap.parse_args()
+    global CLOCK
+    if args.cpu:
+        CLOCK = time.process_time
+    wk = {} if args.workers is None else {"workers": args.workers}
+
+    def kw_for(fn):
+        return wk if takes_workers(fn) else {}
     sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     its = [int(v) for v in args.iterations.split(",")]
     kinds = args.kinds.split(",")
     modes = args.modes.split(",")
     print(f"numpy {np.__version__}, python {sys.version.split()[0]}, {os.cpu_count()} CPUs, "
-          f"median of {args.repeat}, footprint {args.footprint} {args.size:g} px")
+          f"median of {args.repeat} ({'CPU' if args.cpu else 'wall'} ms), "
+          f"footprint {args.footprint} {args.size:g} px, workers {args.workers or 'default'}")
     cols = ["features", "singularity", "profiles"] + [f"render {m}" for m in modes] \
         + [f"layer {m}" for m in modes]
     print(f"{'size':>10} {'kind':>8} {'it':>3} " + " ".join(f"{c:>13}" for c in cols)
@@ -123,10 +148,15 @@ def main():
             for it in its:
                 if kind in ("ridge", "valley") and it != its[0]:
                     continue        # iterations are ignored: same numbers
-                fkw = dict(depth=depth, normal=n, descriptor=desc, iterations=it)
+                fkw = dict(depth=depth, normal=n, descriptor=desc, iterations=it,
+                           **kw_for(lines.features))
                 t_f, (hh, th) = median_ms(lambda: lines.features(kind, **fkw), args.repeat)
-                t_s, gamma = median_ms(lambda: lines.singularity(th, depth=depth), args.repeat)
-                t_p, prof = median_ms(lambda: lines.extract_profiles(hh, th, gamma), args.repeat)
+                skw = kw_for(lines.singularity)
+                t_s, gamma = median_ms(lambda: lines.singularity(th, depth=depth, **skw),
+                                       args.repeat)
+                pkw = kw_for(lines.extract_profiles)
+                t_p, prof = median_ms(lambda: lines.extract_profiles(hh, th, gamma, **pkw),
+                                      args.repeat)
                 hs = float(np.percentile(prof.height[prof.valid], 90)) if prof.valid.any() else 1.0
                 t_r = []
                 active = 0
@@ -141,7 +171,9 @@ def main():
                 if it > 0 and kind not in ("ridge", "valley"):
                     g = np.ones((2, h, w), np.float32)
                     c = np.ones((h, w), np.float32)
-                    t_d, _ = median_ms(lambda: descriptor.diffuse(g, c, it), args.repeat)
+                    dw = descriptor._resolve_workers(args.workers, h, w) \
+                        if takes_workers(lines.features) else 1
+                    t_d, _ = median_ms(lambda: descriptor.diffuse(g, c, it, workers=dw), args.repeat)
                 base = t_f + t_s + t_p
                 row = [t_f, t_s, t_p] + t_r + [base + t for t in t_r]
                 print(f"{w:>5}x{h:<4} {kind:>8} {it:>3} " + " ".join(f"{v:>13.0f}" for v in row)
