@@ -43,13 +43,17 @@ prefix); the 'disk' is not evaluated at all except on its rim. With one
 colour only alpha is accumulated and RGB = colour * alpha (within a float32
 rounding of the per-pixel sum); noise, paper and tone mapping touch only
 the pixels that were drawn. Single-threaded.
-A 1920x1080 ink or pencil layer with a 10-pixel disk takes about 50-150 ms
-on one core (it was 0.3-2 s), most of it in the scatters.
+A 1920x1080 ink or pencil layer with a 10-pixel disk takes 50-200 ms on
+one core of a shared 2-core machine (it was 0.3-2.6 s), most of it in the
+scatters; colour jitter and wobble add a few noise evaluations per active
+pixel, and wobble (or a footprint other than the disk) evaluates the
+footprint at every (pixel, offset) pair it can reach.
 
 Memory: one padded float32 accumulator plane per channel (1 with a fixed
 colour, 4 otherwise: 9 or 36 MB at 1920x1080 with a 10-pixel footprint),
-the (H, W) weights and the (H, W, 4) output, plus about 20 floats per
-active pixel.
+the (H, W) weights and the (H, W, 4) output, plus a few tens of floats per
+active pixel: :func:`render` peaks at about 50 MB for an ink layer and
+105 MB with ``color_image`` at 1920x1080 (tracemalloc; it was 160-220 MB).
 """
 
 from __future__ import annotations

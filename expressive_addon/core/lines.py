@@ -17,12 +17,32 @@ Conventions (see :mod:`expressive_addon.core`): row 0 is the top of the image;
 image-plane vectors are (x, y) with x = column and y *up* (= -row); depth is
 the view-axis distance, background where it is inf, NaN or <= 0; curvature is
 convex positive, so ridges are maxima of k1 (= k_max). Pure NumPy, float32,
-vectorised over pixels; the only Python loops are over the 2k+1 samples of a
-profile and the 8 neighbours of a pixel.
+vectorised over pixels; the Python loops are over the 2k+1 samples of a
+profile, the 8 neighbours of a pixel and bands of rows.
 
-Memory: :func:`extract_profiles` holds about 14 float32 planes at a time
-(four cubic coefficients, the per-pixel step, sample coordinates and the
-outputs): about 115 MB at 1920x1080.
+Speed (``benchmarks/lines_core.py``): :func:`singularity` and
+:func:`extract_profiles` work band by band of rows (about 32k pixels, so
+temporaries stay in cache), on ``workers`` threads (default all cores, at
+most 8; NumPy releases the GIL in its loops); the bands and the threads do
+not change a bit of the result, which is also bit-identical to the former
+full-image implementation. :func:`extract_profiles` visits only the pixels
+with a finite h and a direction, reads h and gamma together from one
+interleaved (complex64) padded plane with one set of bilinear weights per
+sample, fits the cubic from the unit-step samples of the singularity scan
+(only the pixels whose step shrank, a few percent, are sampled again) and
+reuses per-thread scratch arrays (fresh large temporaries cost a page fault
+per 4 kB). At 1920x1080 on one core of a shared 2-core machine it takes
+0.35-0.6 s (it was 1.5-3 s), singularity 60-90 ms (120-250), features
+without diffusion 20-60 ms (110-280). The diffusion of :func:`features`
+(``iterations``) is :func:`descriptor.diffuse`, about 15 ms per iteration
+at 1920x1080 on one core: at 30 iterations it is the largest stage of a
+line layer; it runs on ``workers`` threads too.
+
+Memory at 1920x1080 (tracemalloc peaks): :func:`extract_profiles` about
+90 MB, of which 49 MB are its outputs (the padded (h, gamma) plane is 17 MB,
+scratch about 9 MB per thread; it was 360 MB); :func:`singularity` about
+65 MB (97) including the descriptor's silhouette weight; :func:`features`
+about 60 MB (120).
 """
 
 from __future__ import annotations
