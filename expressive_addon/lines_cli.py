@@ -38,6 +38,7 @@ import time
 
 import numpy as np
 
+from .core import brushes
 from .core import descriptor as core_descriptor
 from .core.line_layers import FrameInputs, LayerSpec, needs
 
@@ -247,9 +248,9 @@ def _check_layers(specs, args):
                                                        " and ".join(need[m] for m in missing)))
         if s.color_source == "RENDER" and not have["luminance"]:
             raise BadInput("layer %r takes its colour from the render: give --beauty" % s.name)
-        if s.footprint not in ("disk", "square") and not os.path.isfile(s.footprint):
-            raise BadInput("layer %r: footprint %r is neither disk, square nor an image file"
-                           % (s.name, s.footprint))
+        if s.footprint not in brushes.FOOTPRINTS and not os.path.isfile(s.footprint):
+            raise BadInput("layer %r: footprint %r is neither one of %s nor an image file"
+                           % (s.name, s.footprint, ", ".join(brushes.FOOTPRINTS)))
 
 
 def run(args, out, err):
@@ -289,7 +290,7 @@ def run(args, out, err):
         settings = lines_stage.LinesSettings(specs, background=background,
                                              write_layers=not args.no_layer_images)
         fps = {s.footprint: lines_stage.load_footprint(s.footprint) for s in specs
-               if s.footprint not in ("disk", "square")}
+               if s.footprint not in brushes.FOOTPRINTS}
     except BadInput as exc:
         err(str(exc))
         return 2

@@ -63,7 +63,7 @@ class LayerSpec:
     kind: str = "contour"            # lines.KINDS
     enabled: bool = True
     iterations: int = 0              # scale: diffusion of the feature field
-    samples: int = 4                 # k: 2k + 1 profile samples
+    samples: int = 4                 # k: 2k + 1 profile samples (k >= 2 for a cubic)
     mode: str = "ink"                # brushes.MODES except 'custom'
     footprint: str = "disk"          # brushes.FOOTPRINTS, or a path handled by the caller
     size: float = 3.0                # footprint size in pixels
@@ -80,6 +80,9 @@ class LayerSpec:
     opacity: float = 1.0
     paper: float = 0.0               # noise amounts in [0, 1]
     interruptions: float = 0.0
+    color_jitter: float = 0.0        # in [0, 1]: hue/value variation of the brush colour
+    wobble: float = 0.0              # pixels: brush displacement along the profile
+    wobble_rotation: float = 0.0     # radians: footprint rotation
     noise_scale: float = 8.0
     seed: int = 0
     extra: dict = field(default_factory=dict)   # further brushes.render keywords (noise, ...)
@@ -130,7 +133,7 @@ class LayerSpec:
         if not isinstance(self.scale_with_height, bool):
             bad("scale_with_height", "must be true or false")
         number("iterations", 0, 500, integer=True)
-        number("samples", 1, 16, integer=True)
+        number("samples", 2, 16, integer=True)
         if self.mode not in ("ink", "pencil", "airbrush"):
             bad("mode", "must be one of ink, pencil, airbrush")
         if not isinstance(self.footprint, str) or not self.footprint:
@@ -143,6 +146,9 @@ class LayerSpec:
         number("opacity", 0, 1)
         number("paper", 0, 1)
         number("interruptions", 0, 1)
+        number("color_jitter", 0, 1)
+        number("wobble", 0, 64)
+        number("wobble_rotation", 0, 3.2)
         number("noise_scale", 0, lo_open=True)
         number("seed", 0, 2 ** 31 - 1, integer=True)
         if self.color_source not in COLOR_SOURCES:
@@ -270,6 +276,8 @@ def render_layer(spec, inp, *, footprint_image=None):
         fp = footprint_image
     kw = dict(footprint=fp, size=float(spec.size), anchor=inp.anchor,
               paper=float(spec.paper), interruptions=float(spec.interruptions),
+              color_jitter=float(spec.color_jitter), wobble=float(spec.wobble),
+              wobble_rotation=float(spec.wobble_rotation),
               noise_scale=float(spec.noise_scale), seed=int(spec.seed),
               min_height=float(spec.threshold) * ref)
     if spec.scale_with_height:

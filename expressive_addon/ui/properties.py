@@ -56,7 +56,7 @@ class ExpressiveLineLayer(bpy.types.PropertyGroup):
         default=0, min=0, max=500, soft_max=60)
     samples: IntProperty(
         name="Profile Samples", description="k: each pixel fits a cubic to 2k+1 samples across "
-        "the line; larger values find wider lines", default=4, min=1, max=16)
+        "the line; larger values find wider lines", default=4, min=2, max=16)
     mode: EnumProperty(
         name="Weight", description="How the brush weight falls off away from the line's skeleton",
         items=[('ink', "Ink", "Binary, thin lines of constant width"),
@@ -68,6 +68,8 @@ class ExpressiveLineLayer(bpy.types.PropertyGroup):
         name="Footprint", description="Shape of the brush stamped on every line pixel",
         items=[('disk', "Disk", "A round brush"),
                ('square', "Square", "A square brush oriented along the line"),
+               ('soft', "Soft", "A round brush with a soft edge"),
+               ('rough', "Rough", "A round brush with a ragged, noisy edge, like dry media"),
                ('IMAGE', "Image", "A greyscale image (its alpha, else its luminance), oriented "
                 "along the line")],
         default='disk')
@@ -118,6 +120,15 @@ class ExpressiveLineLayer(bpy.types.PropertyGroup):
         name="Interruptions", description="Broken lines: coherent noise on the brush weight at "
         "the line's skeleton, fixed to the surface", default=0.0, min=0.0, max=1.0,
         subtype='FACTOR')
+    color_jitter: FloatProperty(
+        name="Colour Jitter", description="Coherent noise on the brush colour (hue and value), "
+        "fixed to the surface", default=0.0, min=0.0, max=1.0, subtype='FACTOR')
+    wobble: FloatProperty(
+        name="Wobble", description="Coherent noise moving the brush across the line, in pixels",
+        default=0.0, min=0.0, max=64.0, soft_max=5.0)
+    wobble_rotation: FloatProperty(
+        name="Wobble Rotation", description="Coherent noise turning the brush footprint",
+        default=0.0, min=0.0, max=3.2, subtype='ANGLE')
     noise_scale: FloatProperty(
         name="Noise Scale", description="Size of the noise features in world units (pixels "
         "without depth)", default=0.5, min=1e-4, soft_max=10.0)
@@ -135,17 +146,20 @@ class ExpressiveLineLayer(bpy.types.PropertyGroup):
             color_source=self.color_source, color=tuple(self.color),
             ramp_low=tuple(self.ramp_low), ramp_high=tuple(self.ramp_high),
             opacity=float(self.opacity), paper=float(self.paper),
-            interruptions=float(self.interruptions), noise_scale=float(self.noise_scale),
+            interruptions=float(self.interruptions), color_jitter=float(self.color_jitter),
+            wobble=float(self.wobble), wobble_rotation=float(self.wobble_rotation),
+            noise_scale=float(self.noise_scale),
             seed=int(self.seed))
 
     def from_spec(self, spec):
         for key in ("name", "kind", "enabled", "iterations", "samples", "mode", "size",
                     "ink_width", "pencil_sigma", "threshold", "scale_with_height",
                     "color_source", "color", "ramp_low", "ramp_high", "opacity", "paper",
-                    "interruptions", "noise_scale", "seed"):
+                    "interruptions", "color_jitter", "wobble", "wobble_rotation",
+                    "noise_scale", "seed"):
             setattr(self, key, getattr(spec, key))
         self.height_scale = spec.height_scale      # after kind, whose update resets it
-        if spec.footprint in ("disk", "square", "IMAGE"):
+        if spec.footprint in ("disk", "square", "soft", "rough", "IMAGE"):
             self.footprint = spec.footprint
 
 

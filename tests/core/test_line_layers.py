@@ -188,3 +188,21 @@ def test_unproject_inverts_the_projection():
         assert np.allclose(cols, cc, atol=1e-6) and np.allclose(rows, rr, atol=1e-6)
     bg = camera.unproject(np.full((2, 2), np.inf), "PERSP", P, M, (64, 48), (0, 0, 2, 2))
     assert np.all(np.isnan(bg))
+
+
+def test_noise_fields_reach_the_brush():
+    normal, depth, _, _ = sphere_frame()
+    inp = FrameInputs(normal=normal, depth=depth)
+    base = render_layer(LayerSpec(kind="contour", color=(0.5, 0.2, 0.2), size=2.0), inp)
+    jit = render_layer(LayerSpec(kind="contour", color=(0.5, 0.2, 0.2), size=2.0,
+                                 color_jitter=0.8, noise_scale=6.0), inp)
+    assert np.array_equal(base[..., 3], jit[..., 3])            # alpha and places kept
+    assert np.abs(base[..., :3] - jit[..., :3]).max() > 0.05     # colours vary
+    wob = render_layer(LayerSpec(kind="contour", size=2.0, wobble=2.0, noise_scale=6.0), inp)
+    assert not np.array_equal(base[..., 3] > 0, wob[..., 3] > 0)
+    for fp in ("soft", "rough"):
+        assert render_layer(LayerSpec(kind="contour", size=3.0, footprint=fp), inp)[..., 3].max() > 0
+    with pytest.raises(ValueError, match="samples"):
+        LayerSpec.from_dict({"samples": 1})
+    with pytest.raises(ValueError, match="wobble"):
+        LayerSpec.from_dict({"wobble": -1.0})
