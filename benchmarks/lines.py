@@ -325,7 +325,8 @@ def main(argv=None):
                  max(fs_by.values()) / max(min(fs_by.values()), 1e-9)))
     print("goals (contour layer): flat within 1.2x: %s; faster than Freestyle from ~100k "
           "triangles: %s; <= 1.5 s per 1080p layer: %s"
-          % ("yes" if ok_flat else "NO", "yes" if ok_fast else "NO",
+          % ("yes" if ok_flat else "NO",
+             ("yes" if ok_fast else "NO") if max(c for _, c in blobs) >= 90000 else "not measured",
              ("yes" if ok_budget else "NO") if (1920, 1080) in sizes else "not measured"))
     print("total %.0f s; load average at the end %s (other processes share these CPUs: "
           "a load above the CPU count slows every number)"
