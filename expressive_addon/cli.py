@@ -300,6 +300,8 @@ def _render_frames(scene, frames, folder, overwrite):
             os.replace(partial, final)
         except Exception as exc:
             _err("frame %d failed: %s: %s" % (f, type(exc).__name__, str(exc).strip()))
+            if os.path.exists(partial):
+                os.remove(partial)
             return EXIT_RENDER_FAILED
         finally:
             scene.render.filepath = os.path.join(folder, "frame_####")

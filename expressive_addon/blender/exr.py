@@ -97,15 +97,32 @@ def write_atomic(path, spec, data):
             raise OSError("cannot open %r for writing: %s" % (path, out.geterror()))
         ok = out.write_image(data)
         err = out.geterror()
-        out.close()
-        if not ok:
-            raise OSError("writing %r failed: %s" % (path, err))
+        closed = out.close()
+        err = err or out.geterror()
+        if not ok or closed is False or err:
+            raise OSError("writing %r failed: %s" % (path, err or "the write did not complete "
+                                                     "(disk full?)"))
+        if ext.lower() != ".exr":    # the EXR writer reports a short write itself
+            _verify(tmp, path, spec)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.remove(tmp)
         raise
     return path
+
+
+def _verify(tmp, path, spec):
+    """Read the written file back: OpenImageIO can report success for a PNG whose
+    bytes never reached the disk (disk full), and such a frame must not appear."""
+    oiio = compat.import_oiio()
+    buf = oiio.ImageBuf(tmp)
+    ok = buf.read(force=True) if not buf.has_error else False
+    got = buf.spec() if ok else None
+    if not ok or buf.has_error or got.width != spec.width or got.height != spec.height:
+        msg = buf.geterror() if buf.has_error else "incomplete file"
+        raise OSError("writing %r failed: the file does not read back (%s; disk full?)"
+                      % (path, msg.strip() or "incomplete file"))
 
 
 def read_channels(path):

@@ -278,6 +278,9 @@ def from_render_file(path, scene, frame=None):
     taken from ``scene`` as it is now (call it at the frame that was rendered,
     e.g. from a ``render_write`` handler).
     """
+    if scene.camera is None:
+        raise PassExportError("scene %r has no active camera: its passes cannot be mapped to "
+                              "the view" % scene.name)
     channels, header = exr.read_channels(path)
     layers = sorted({k.rsplit(".", 2)[0] for k in channels if k.endswith(".Normal.X")})
     if not layers:

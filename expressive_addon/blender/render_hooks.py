@@ -87,13 +87,13 @@ def _on_render_write(scene, *_args):
             path = descriptor_for_written_frame(scene, frame, p)
             if path:
                 print("Expressive: wrote %s" % path)
-        except (ValueError, OSError, RuntimeError) as exc:
+        except Exception as exc:  # never raise into Blender's render loop
             _report("descriptor of frame %d not written: %s" % (frame, exc))
     if st.lines_on_render:
         try:
             for path in lines_for_written_frame(scene, frame, p)[-1:]:
                 print("Expressive: wrote %s" % path)
-        except (ValueError, KeyError, OSError, RuntimeError) as exc:
+        except Exception as exc:  # never raise into Blender's render loop
             _report("lines of frame %d not written: %s" % (frame, exc))
 
 

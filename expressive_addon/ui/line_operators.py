@@ -177,6 +177,8 @@ class EXPRESSIVE_OT_render_lines(bpy.types.Operator):
     def _fail(self, context, exc):
         self._stop_timer(context)
         context.window_manager.progress_end()
+        if self._scene.frame_current != self._frame0:
+            self._scene.frame_set(self._frame0)
         self.report({'ERROR'}, "Frame %d: %s" % (self._frames[self._i], exc))
         return {'CANCELLED'}
 
