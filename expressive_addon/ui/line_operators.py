@@ -4,6 +4,7 @@ import bpy
 from bpy.props import EnumProperty
 
 from ..blender import export, images, lines_compositor, lines_stage, passes
+from .frame_job import FrameJob
 from .properties import LINE_KINDS
 
 #: The Blender image that shows the last frame Render Lines drew.
@@ -96,7 +97,7 @@ class EXPRESSIVE_OT_line_layer_move(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class EXPRESSIVE_OT_render_lines(bpy.types.Operator):
+class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
     """Render the current frame or the frame range and draw the line layers over it. Each frame
     is written as lines.<frame>.png (and one image per layer) into the output folder; Esc stops
     after the current frame and keeps the finished ones"""
@@ -111,7 +112,6 @@ class EXPRESSIVE_OT_render_lines(bpy.types.Operator):
                ('RANGE', "Frame Range", "The scene's frame range")],
         default='SETTING', options={'SKIP_SAVE'})
 
-    _timer = None
 
     @classmethod
     def poll(cls, context):
@@ -181,57 +181,6 @@ class EXPRESSIVE_OT_render_lines(bpy.types.Operator):
             self._scene.frame_set(self._frame0)
         self.report({'ERROR'}, "Frame %d: %s" % (self._frames[self._i], exc))
         return {'CANCELLED'}
-
-    def execute(self, context):
-        try:
-            self._prepare(context)
-        except (ValueError, OSError) as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
-        context.window_manager.progress_begin(0, len(self._frames))
-        try:
-            while self._step(context):
-                pass
-        except (ValueError, OSError, RuntimeError) as exc:
-            return self._fail(context, exc)
-        self._finish(context)
-        return {'FINISHED'}
-
-    def invoke(self, context, event):
-        if context.window is None:
-            return self.execute(context)
-        try:
-            self._prepare(context)
-        except (ValueError, OSError) as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
-        wm = context.window_manager
-        wm.progress_begin(0, len(self._frames))
-        self._timer = wm.event_timer_add(0.05, window=context.window)
-        wm.modal_handler_add(self)
-        return {'RUNNING_MODAL'}
-
-    def modal(self, context, event):
-        if event.type == 'ESC':
-            self._stop_timer(context)
-            self._finish(context, cancelled=True)
-            return {'CANCELLED'}
-        if event.type != 'TIMER':
-            return {'PASS_THROUGH'}
-        try:
-            more = self._step(context)
-        except (ValueError, OSError, RuntimeError) as exc:
-            return self._fail(context, exc)
-        if more:
-            return {'RUNNING_MODAL'}
-        self._stop_timer(context)
-        self._finish(context)
-        return {'FINISHED'}
-
-    def _stop_timer(self, context):
-        if self._timer is not None:
-            context.window_manager.event_timer_remove(self._timer)
-            self._timer = None
 
 
 def _show_result(context):

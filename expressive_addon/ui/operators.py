@@ -4,6 +4,7 @@ import bpy
 
 import time
 
+from .frame_job import FrameJob
 from ..blender import (compat, descriptor_frames, export, exr, hybrid, materials, node_builder,
                        passes, render_hooks)
 
@@ -15,13 +16,12 @@ def _export_args(scene):
     return engine, samples
 
 
-class EXPRESSIVE_OT_export_passes(bpy.types.Operator):
+class EXPRESSIVE_OT_export_passes(FrameJob, bpy.types.Operator):
     """Render camera-space normal, depth, beauty and object-index passes into multilayer EXR files"""
     bl_idname = "expressive.export_passes"
     bl_label = "Export Passes"
     bl_options = {'REGISTER'}
 
-    _timer = None
 
     @classmethod
     def poll(cls, context):
@@ -77,59 +77,6 @@ class EXPRESSIVE_OT_export_passes(bpy.types.Operator):
         context.window_manager.progress_end()
         self.report({'ERROR'}, str(exc))
         return {'CANCELLED'}
-
-    # -- entry points ----------------------------------------------------
-    def execute(self, context):
-        try:
-            self._prepare(context)
-        except (ValueError, OSError) as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
-        context.window_manager.progress_begin(0, len(self._frames))
-        try:
-            while self._step(context):
-                pass
-        except (ValueError, OSError, RuntimeError) as exc:
-            return self._fail(context, exc)
-        self._finish(context)
-        return {'FINISHED'}
-
-    def invoke(self, context, event):
-        if context.window is None:
-            return self.execute(context)
-        try:
-            self._prepare(context)
-        except (ValueError, OSError) as exc:
-            self.report({'ERROR'}, str(exc))
-            return {'CANCELLED'}
-        wm = context.window_manager
-        wm.progress_begin(0, len(self._frames))
-        self._timer = wm.event_timer_add(0.05, window=context.window)
-        wm.modal_handler_add(self)
-        return {'RUNNING_MODAL'}
-
-    def modal(self, context, event):
-        if event.type == 'ESC':
-            self._stop_timer(context)
-            self._finish(context, cancelled=True)
-            return {'CANCELLED'}
-        if event.type != 'TIMER':
-            return {'PASS_THROUGH'}
-        try:
-            more = self._step(context)
-        except (ValueError, OSError, RuntimeError) as exc:
-            self._stop_timer(context)
-            return self._fail(context, exc)
-        if more:
-            return {'RUNNING_MODAL'}
-        self._stop_timer(context)
-        self._finish(context)
-        return {'FINISHED'}
-
-    def _stop_timer(self, context):
-        if self._timer is not None:
-            context.window_manager.event_timer_remove(self._timer)
-            self._timer = None
 
 
 class EXPRESSIVE_OT_compute_descriptor(bpy.types.Operator):
