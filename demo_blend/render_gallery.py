@@ -103,7 +103,8 @@ def descriptor_views(name, p, scene, frame, out_dir, percentage, samples, engine
 #: Scenes whose first frame is also shown in every shading style.
 STYLED = ("relief", "turntable")
 
-_INK = dict(mode="ink", size=2.0, height_scale=0.15, threshold=0.5)
+_INK = dict(mode="ink", size=2.5, footprint="soft", ink_width=2.0, height_scale=0.15,
+            threshold=0.5)
 _PENCIL = dict(mode="pencil", size=2.5, pencil_sigma=1.0, height_scale=0.2, threshold=0.35)
 
 #: Line styles per scene: (style name, background, layers bottom to top).
@@ -124,10 +125,12 @@ LINE_STYLES = {
         LayerSpec(name="ridges", kind="ridge", mode="pencil", size=3.0, color=(0.1, 0.1, 0.1))])],
     "turntable": [("contours_ridges", "RENDER", [
         LayerSpec(name="ridges", kind="ridge", color=(0.3, 0.12, 0.02), **_PENCIL),
-        LayerSpec(name="contours", kind="contour", size=2.5, color=(0.0, 0.0, 0.0))])],
+        LayerSpec(name="contours", kind="contour", size=2.5, footprint="soft", ink_width=2.0,
+                  color=(0.0, 0.0, 0.0))])],
     "deforming": [("contours_ridges", "RENDER", [
         LayerSpec(name="ridges", kind="ridge", color=(0.3, 0.12, 0.02), **_PENCIL),
-        LayerSpec(name="contours", kind="contour", size=2.5, color=(0.0, 0.0, 0.0))])],
+        LayerSpec(name="contours", kind="contour", size=2.5, footprint="soft", ink_width=2.0,
+                  color=(0.0, 0.0, 0.0))])],
 }
 
 #: Frames of the turntable animation with lines (every other frame of 24).

@@ -4,7 +4,8 @@
 From the repository root, with a Python that has the ``bpy`` module::
 
     python -m expressive_addon render FILE.blend --frames 1-48 --output DIR \\
-        [--resolution-percentage N] [--engine EEVEE|CYCLES] [--samples N] [--overwrite]
+        [--resolution-percentage N] [--engine EEVEE|CYCLES] [--samples N] [--overwrite] \\
+        [--preset NAME|FILE.json]
 
 Inside Blender: ``blender -b --python-expr "import sys; from expressive_addon import cli;
 sys.exit(cli.main(['render', 'FILE.blend', '--frames', '1-48', '--output', 'DIR']))"``.
@@ -18,6 +19,13 @@ a killed job can be restarted and a range can be split over processes. Blender
 writes the image; this module renders into ``frame_####.partial.<ext>`` and
 renames it into place only once the render is written, so a frame file that
 exists is complete.
+
+With line layers (the scene's, or a ``--preset``'s), each frame goes through
+the lines stage instead: one render of the passes and beauty from a copy of
+the scene, the lines drawn and composed, and ``frame_####.png`` written as the
+composited frame (plus ``lines_<layer>.####.png`` when the scene writes layer
+images). ``--preset`` applies a shipped preset by name ("Comic ink") or a
+preset file, its style on every mesh of the scene (material copies).
 
 Determinism (farms): PNG frames lose the engine's render-time text chunks
 (``cycles.*.render_time`` ...), so a frame rendered in any process has the same
@@ -109,6 +117,9 @@ def build_parser():
                    help="override the render samples of the engine used")
     r.add_argument("--overwrite", action="store_true",
                    help="render frames whose output file already exists (default: skip them)")
+    r.add_argument("--preset", default=None, metavar="NAME|FILE.json",
+                   help="apply a preset first: a shipped one by name (e.g. 'Comic ink') or a "
+                        "preset file; its style goes on every mesh of the scene")
     from . import lines_cli
     lines_cli.add_parser(sub, _frames_arg)
     return p
@@ -175,6 +186,8 @@ def _render_command(args):
         except BadInput as exc:
             _err(str(exc))
             return EXIT_BAD_INPUT
+        if any(l.enabled for l in scene.expressive.line_layers):
+            return _render_lines_frames(scene, frames, folder, args.overwrite)
         return _render_frames(scene, frames, folder, args.overwrite)
     finally:
         if registered_here:
@@ -223,8 +236,71 @@ def _prepare(scene, args):
         im.file_format = 'PNG'
     scene.render.use_file_extension = True
 
+    if args.preset is not None:
+        _apply_preset(scene, args.preset)
     scene.expressive.refresh_descriptor = True
     return scene, frames, folder
+
+
+def _apply_preset(scene, name):
+    from .blender import presets
+    try:
+        path = name if name.lower().endswith(".json") else presets.shipped().get(name)
+        if path is None:
+            raise BadInput("no preset named %r; shipped: %s" % (
+                name, ", ".join(sorted(presets.shipped()))))
+        preset = presets.load(path)
+    except ValueError as exc:
+        raise BadInput(str(exc)) from None
+    presets.apply(scene, preset, [o for o in scene.objects if o.type == 'MESH'])
+    _out("preset %r: %d line layer(s)%s" % (preset.name, len(preset.lines),
+                                            ", style %s" % preset.style if preset.style else ""))
+
+
+def _render_lines_frames(scene, frames, folder, overwrite):
+    """Frames through the lines stage: render passes + beauty, lines, composite."""
+    import bpy
+    from .blender import images, lines_stage, passes
+
+    try:
+        settings = lines_stage.LinesSettings.from_scene(scene)
+    except ValueError as exc:
+        _err(str(exc))
+        return EXIT_BAD_INPUT
+    n = len(frames)
+    _out("rendering %d frame%s of %r (%s) with %d line layer(s) into %s"
+         % (n, "" if n == 1 else "s", bpy.data.filepath, scene.render.engine,
+            len(settings.enabled), folder))
+    t_all = time.perf_counter()
+    rendered = skipped = 0
+    for i, f in enumerate(frames, 1):
+        final = os.path.join(folder, "frame_%04d.png" % f)
+        if os.path.exists(final) and not overwrite:
+            _out("frame %d (%d/%d) skipped: %s exists (use --overwrite)"
+                 % (f, i, n, os.path.basename(final)))
+            skipped += 1
+            continue
+        t0 = time.perf_counter()
+        try:
+            scene.frame_set(f)
+            p = passes.render_passes(scene, f)
+            t1 = time.perf_counter()
+            warnings = []
+            comp, layers = lines_stage.draw(lines_stage.frame_inputs(p, settings, warnings),
+                                            settings)
+            if settings.write_layers:
+                lines_stage.write_layer_images(folder, f, layers)
+            images.write_png(final, comp)      # last: a frame file that exists is complete
+            for w in warnings:
+                _out("  warning: " + w)
+        except Exception as exc:
+            _err("frame %d failed: %s: %s" % (f, type(exc).__name__, str(exc).strip()))
+            return EXIT_RENDER_FAILED
+        rendered += 1
+        _out("frame %d (%d/%d) ... %.2f s (render %.2f s, lines %.2f s)"
+             % (f, i, n, time.perf_counter() - t0, t1 - t0, time.perf_counter() - t1))
+    _out("done: %d rendered, %d skipped, %.1f s" % (rendered, skipped, time.perf_counter() - t_all))
+    return EXIT_OK
 
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

@@ -152,15 +152,22 @@ def is_done(folder, frame):
     return os.path.exists(frame_file(folder, frame))
 
 
+def straight(rgba):
+    """Premultiplied RGBA -> straight RGBA (what PNG stores)."""
+    a = rgba[..., 3:4]
+    rgb = np.where(a > 1e-6, rgba[..., :3] / np.maximum(a, 1e-6), 0)
+    return np.concatenate((rgb, a), axis=2)
+
+
+def write_layer_images(folder, frame, layers):
+    """``lines_<layer>.<frame>.png`` for each ``(spec, rgba)``. Returns the paths."""
+    return [images.write_png(frame_file(folder, frame, stem), straight(rgba))
+            for stem, (_, rgba) in zip(layer_file_names([s for s, _ in layers]), layers)]
+
+
 def write_frame(folder, frame, comp, layers, settings):
     """Write the layer images, then the composite (atomic files). Returns the paths."""
-    paths = []
-    if settings.write_layers:
-        for stem, (_, rgba) in zip(layer_file_names([s for s, _ in layers]), layers):
-            a = rgba[..., 3:4]
-            straight = np.where(a > 1e-6, rgba[..., :3] / np.maximum(a, 1e-6), 0)
-            paths.append(images.write_png(frame_file(folder, frame, stem),
-                                          np.concatenate((straight, a), axis=2)))
+    paths = write_layer_images(folder, frame, layers) if settings.write_layers else []
     paths.append(images.write_png(frame_file(folder, frame), comp))
     return paths
 

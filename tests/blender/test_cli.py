@@ -137,3 +137,38 @@ def test_movie_format_becomes_png_and_overrides_apply(tmp_path):
 def test_help_works():
     r = run_cli("render", "--help")
     assert r.returncode == 0 and "--frames" in r.stdout and "Exit codes" in r.stdout
+
+
+def test_render_with_a_preset_draws_lines_and_splits_byte_identically(tmp_path):
+    """--preset gives the scene line layers; frames go through the lines stage."""
+    import bpy
+    from bpy_scenes import reset, add_camera, add_sphere, add_light
+    scene = reset()
+    add_camera(scene)
+    add_sphere(scene)
+    add_light(scene)
+    scene.render.engine = 'CYCLES'
+    scene.cycles.samples = 2
+    scene.render.resolution_x, scene.render.resolution_y = 64, 48
+    scene.frame_start, scene.frame_end = 1, 2
+    blend = tmp_path / "s.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    whole, split = tmp_path / "whole", tmp_path / "split"
+    base = [sys.executable, "-m", "expressive_addon", "render", str(blend), "--preset",
+            "Minimal noir"]
+    for out, frames in ((whole, "1-2"), (split, "1"), (split, "2")):
+        res = subprocess.run(base + ["--output", str(out), "--frames", frames], cwd=ROOT,
+                             env=dict(os.environ, PYTHONPATH=ROOT), capture_output=True,
+                             text=True, timeout=600)
+        assert res.returncode == 0, res.stderr[-3000:]
+        assert "preset 'Minimal noir': 1 line layer(s), style MINIMAL" in res.stdout
+    names = sorted(os.listdir(whole))
+    assert names == ["frame_0001.png", "frame_0002.png", "lines_Contours.0001.png",
+                     "lines_Contours.0002.png"]
+    for n in names:
+        assert (whole / n).read_bytes() == (split / n).read_bytes(), n
+    res = subprocess.run(base[:-1] + ["No such look", "--output", str(tmp_path / "x")], cwd=ROOT,
+                         env=dict(os.environ, PYTHONPATH=ROOT), capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 2 and "no preset named 'No such look'" in res.stderr
+    assert not (tmp_path / "x").exists() or not os.listdir(tmp_path / "x")
