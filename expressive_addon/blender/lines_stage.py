@@ -100,8 +100,9 @@ def load_footprint(path):
     return np.clip(a[..., :3].mean(axis=2) if a.shape[2] >= 3 else a[..., 0], 0, 1)
 
 
-def frame_inputs(p, settings, warnings=None):
-    """:class:`core.line_layers.FrameInputs` of a :class:`passes.Passes`."""
+def frame_inputs(p, settings, warnings=None, descriptor=None):
+    """:class:`core.line_layers.FrameInputs` of a :class:`passes.Passes`. ``descriptor``:
+    the frame's descriptor when it is already computed (else computed if a layer needs it)."""
     display = colour.to_display(p.beauty[..., :3], settings.view, warnings)
     cam = p.camera
     try:
@@ -109,10 +110,11 @@ def frame_inputs(p, settings, warnings=None):
                                        cam.matrix_world, cam.full_size, cam.region)
     except ValueError:
         anchor = None
+    if descriptor is None:
+        def descriptor():
+            return descriptor_frames.compute(p, settings.descriptor, backend='NUMPY')
     return FrameInputs(normal=p.normal, depth=p.depth, luminance=display, color=display,
-                       descriptor=lambda: descriptor_frames.compute(p, settings.descriptor,
-                                                                    backend='NUMPY'),
-                       anchor=anchor)
+                       descriptor=descriptor, anchor=anchor)
 
 
 def draw(inputs, settings, progress=None):
@@ -172,7 +174,7 @@ def write_frame(folder, frame, comp, layers, settings):
     return paths
 
 
-def lines_for_passes(p, settings, folder, *, overwrite=False, progress=None):
+def lines_for_passes(p, settings, folder, *, overwrite=False, progress=None, descriptor=None):
     """Draw and write the lines of one frame's passes. Returns ``(paths, warnings)``;
     ``paths`` is empty when the frame exists and ``overwrite`` is off."""
     if not settings.enabled:
@@ -182,6 +184,6 @@ def lines_for_passes(p, settings, folder, *, overwrite=False, progress=None):
     warnings = list(p.warnings)
     if not p.coverage.any():
         warnings.append("frame %d shows no surface: its lines are empty" % p.frame)
-    inputs = frame_inputs(p, settings, warnings)
+    inputs = frame_inputs(p, settings, warnings, descriptor)
     comp, layers = draw(inputs, settings, progress)
     return write_frame(folder, p.frame, comp, layers, settings), warnings

@@ -16,6 +16,7 @@ import os
 
 import bpy
 
+from ..core import aov
 from . import compat, descriptor_frames, export, exr, handlers, lines_stage, passes
 
 _state = {"reported": set()}
@@ -39,8 +40,9 @@ def _written_passes(scene, frame):
     return passes.from_render_file(src, scene, frame)
 
 
-def descriptor_for_written_frame(scene, frame=None, p=None):
-    """Compute and write the descriptor of the frame Blender just wrote. Returns the path or None."""
+def descriptor_for_written_frame(scene, frame=None, p=None, keep=None):
+    """Compute and write the descriptor of the frame Blender just wrote. Returns the path or
+    None. ``keep``: a list that receives the descriptor, for the lines of the same frame."""
     st = scene.expressive
     frame = scene.frame_current if frame is None else frame
     out = output_path(scene, frame)
@@ -51,12 +53,16 @@ def descriptor_for_written_frame(scene, frame=None, p=None):
     export.check_writable(os.path.dirname(out))
     # NumPy inside render handlers: the GPU module may not be used from the
     # render thread, and starting it on 4.5 would need a render of its own.
-    extra, meta = descriptor_frames.aov_layers(
-        p, descriptor_frames.DescriptorSettings.from_scene(scene), backend='NUMPY')
-    return p.save(out, extra, meta)
+    settings = descriptor_frames.DescriptorSettings.from_scene(scene)
+    desc, used, _msg = descriptor_frames.compute_with_report(p, settings, backend='NUMPY')
+    if keep is not None:
+        keep.append(desc)
+    meta = settings.metadata()
+    meta["descriptor"]["backend"] = used
+    return p.save(out, aov.descriptor_layers(desc), meta)
 
 
-def lines_for_written_frame(scene, frame=None, p=None):
+def lines_for_written_frame(scene, frame=None, p=None, descriptor=None):
     """Draw and write the line layers of the frame Blender just wrote. Returns the paths."""
     st = scene.expressive
     frame = scene.frame_current if frame is None else frame
@@ -68,7 +74,8 @@ def lines_for_written_frame(scene, frame=None, p=None):
     settings = lines_stage.LinesSettings.from_scene(scene)
     p = p or _written_passes(scene, frame)
     export.check_writable(folder)
-    paths, warnings = lines_stage.lines_for_passes(p, settings, folder, overwrite=True)
+    paths, warnings = lines_stage.lines_for_passes(p, settings, folder, overwrite=True,
+                                                   descriptor=descriptor)
     for w in warnings:
         _report(w)
     return paths
@@ -80,18 +87,19 @@ def _on_render_write(scene, *_args):
     if st is None or not (st.descriptor_on_render or st.lines_on_render):
         return
     frame = scene.frame_current
-    p = None
+    p, keep = None, []       # the frame's passes and descriptor, computed once for both
     if st.descriptor_on_render:
         try:
             p = _written_passes(scene, frame)
-            path = descriptor_for_written_frame(scene, frame, p)
+            path = descriptor_for_written_frame(scene, frame, p, keep)
             if path:
                 print("Expressive: wrote %s" % path)
         except Exception as exc:  # never raise into Blender's render loop
             _report("descriptor of frame %d not written: %s" % (frame, exc))
     if st.lines_on_render:
         try:
-            for path in lines_for_written_frame(scene, frame, p)[-1:]:
+            desc = keep[0] if keep else None
+            for path in lines_for_written_frame(scene, frame, p, desc)[-1:]:
                 print("Expressive: wrote %s" % path)
         except Exception as exc:  # never raise into Blender's render loop
             _report("lines of frame %d not written: %s" % (frame, exc))

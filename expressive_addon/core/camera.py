@@ -59,7 +59,7 @@ def projection_matrix(projection, *, lens, sensor_width, sensor_height, sensor_f
 
 
 def unproject(depth, projection, projection_matrix, matrix_world, full_size, region):
-    """World position (H, W, 3) float64 of each pixel centre at its view-axis
+    """World position (H, W, 3) float32 of each pixel centre at its view-axis
     ``depth`` (NaN on background): the inverse of the camera projection.
 
     ``projection`` 'PERSP' or 'ORTHO'; ``projection_matrix`` the 4x4
@@ -90,5 +90,7 @@ def unproject(depth, projection, projection_matrix, matrix_world, full_size, reg
         y = d * (ndc_y + P[1, 2]) / P[1, 1]
     else:
         raise ValueError("projection must be 'PERSP' or 'ORTHO'; got %r" % (projection,))
-    cam = np.stack((x, y, -d, np.ones_like(d)), axis=-1)
-    return (cam @ M.T)[..., :3]
+    out = np.empty((H, W, 3), np.float32)
+    for i in range(3):      # row by row of M: no (H, W, 4) temporary
+        out[..., i] = M[i, 0] * x + M[i, 1] * y - M[i, 2] * d + M[i, 3]
+    return out

@@ -310,3 +310,23 @@ def test_render_menu_entries_are_removed_on_unregister():
     finally:
         expressive_addon.unregister()
     assert line_operators._render_menu not in bpy.types.TOPBAR_MT_render._dyn_ui_initialize()
+
+
+def test_one_descriptor_per_frame_for_descriptor_exr_and_ridge_lines(lines_scene, tmp_path,
+                                                                     monkeypatch):
+    from expressive_addon.blender import descriptor_frames, render_hooks
+    scene = lines_scene
+    add_layer('ridge')
+    render_hooks.prepare_render_setup(scene)
+    scene.expressive.lines_on_render = True
+    scene.expressive.descriptor_on_render = True
+    scene.render.filepath = str(tmp_path / "render" / "f_")
+    scene.frame_start = scene.frame_end = 1
+    calls = []
+    real = descriptor_frames.compute_with_report
+    monkeypatch.setattr(descriptor_frames, "compute_with_report",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    bpy.ops.render.render(animation=True)
+    out = tmp_path / "out"
+    assert (out / "descriptor.0001.exr").exists() and (out / "lines.0001.png").exists()
+    assert len(calls) == 1

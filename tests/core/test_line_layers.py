@@ -179,13 +179,14 @@ def test_unproject_inverts_the_projection():
         depth = rng.uniform(2, 9, (48, 64))
         world = camera.unproject(depth, proj, P, M, (64, 48), (0, 0, 64, 48))
         cam = world - (1, 2, 3)
-        assert np.allclose(-cam[..., 2], depth)
+        assert np.allclose(-cam[..., 2], depth, rtol=1e-6) and world.dtype == np.float32
         clip = np.concatenate((cam, np.ones(cam.shape[:2] + (1,))), -1) @ P.T
         ndc = clip[..., :2] / clip[..., 3:4]
         cols = (ndc[..., 0] + 1) / 2 * 64 - 0.5
         rows = (1 - ndc[..., 1]) / 2 * 48 - 0.5
         rr, cc = np.mgrid[0:48, 0:64]
-        assert np.allclose(cols, cc, atol=1e-6) and np.allclose(rows, rr, atol=1e-6)
+        # float32 positions: a thousandth of a pixel
+        assert np.allclose(cols, cc, atol=1e-3) and np.allclose(rows, rr, atol=1e-3)
     bg = camera.unproject(np.full((2, 2), np.inf), "PERSP", P, M, (64, 48), (0, 0, 2, 2))
     assert np.all(np.isnan(bg))
 
