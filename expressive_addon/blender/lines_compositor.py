@@ -61,7 +61,8 @@ def add_to_compositor(scene):
     specs = [l.to_spec() for l in st.line_layers if l.enabled]
     if not specs:
         raise ValueError("no line layer is enabled")
-    folder = export.resolve_folder(st.output_dir)
+    folder = lines_stage.layer_folder(export.resolve_folder(st.output_dir), scene.frame_start,
+                                      lines_stage.LinesSettings.from_scene(scene))
     tree, out, created = compat.ensure_compositor_tree(scene)
     group = ensure_group()
     rl = next((n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers'), None)

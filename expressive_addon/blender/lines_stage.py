@@ -40,8 +40,14 @@ class LinesSettings:
     """Everything the stage reads from a scene, as plain data."""
 
     def __init__(self, specs, *, background="RENDER", paper_color=(1.0, 1.0, 1.0),
-                 write_layers=True, view=None, descriptor=None, footprint_paths=None):
+                 write_layers=True, view=None, descriptor=None, footprint_paths=None,
+                 scene_frame_path=None, overwrite=False, placeholders=False):
         self.specs = list(specs)
+        #: None: frames are ``lines.<frame>.png`` in the Expressive folder; else a function
+        #: frame -> Blender's output path of that frame (the composite takes its name, .png).
+        self.scene_frame_path = scene_frame_path
+        self.overwrite = bool(overwrite)
+        self.placeholders = bool(placeholders)
         self.background = background
         self.paper_color = tuple(float(c) for c in paper_color)
         self.write_layers = bool(write_layers)
@@ -65,9 +71,14 @@ class LinesSettings:
                 paths[spec.name] = _image_path(item.footprint_image, item.name)
         desc = descriptor_frames.DescriptorSettings.from_scene(scene)
         desc.backend = 'NUMPY'
+        by_scene = st.lines_naming == 'SCENE'
+        render = scene.render
         return cls(specs, background=st.lines_background, paper_color=tuple(st.paper_color),
                    write_layers=st.lines_write_layers, view=colour.view_settings(scene),
-                   descriptor=desc, footprint_paths=paths)
+                   descriptor=desc, footprint_paths=paths,
+                   scene_frame_path=(lambda f: render.frame_path(frame=f)) if by_scene else None,
+                   overwrite=render.use_overwrite if by_scene else st.overwrite,
+                   placeholders=by_scene and render.use_placeholder)
 
     @property
     def enabled(self):
@@ -150,8 +161,21 @@ def frame_file(folder, frame, stem=COMPOSITE_PREFIX, ext=".png"):
     return os.path.join(folder, "%s.%04d%s" % (stem, int(frame), ext))
 
 
-def is_done(folder, frame):
-    return os.path.exists(frame_file(folder, frame))
+def composite_path(folder, frame, settings=None):
+    """Where the composited frame goes: ``<folder>/lines.<frame>.png``, or, when the
+    settings follow the scene's output path, Blender's own name for the frame as PNG."""
+    if settings is not None and settings.scene_frame_path is not None:
+        return os.path.splitext(settings.scene_frame_path(int(frame)))[0] + ".png"
+    return frame_file(folder, frame)
+
+
+def layer_folder(folder, frame, settings=None):
+    """The folder of the layer images (that of the composite)."""
+    return os.path.dirname(composite_path(folder, frame, settings))
+
+
+def is_done(folder, frame, settings=None):
+    return os.path.exists(composite_path(folder, frame, settings))
 
 
 def straight(rgba):
@@ -169,9 +193,37 @@ def write_layer_images(folder, frame, layers):
 
 def write_frame(folder, frame, comp, layers, settings):
     """Write the layer images, then the composite (atomic files). Returns the paths."""
-    paths = write_layer_images(folder, frame, layers) if settings.write_layers else []
-    paths.append(images.write_png(frame_file(folder, frame), comp))
+    out = composite_path(folder, frame, settings)
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    paths = (write_layer_images(os.path.dirname(out), frame, layers)
+             if settings.write_layers else [])
+    paths.append(images.write_png(out, comp))
     return paths
+
+
+class Placeholder:
+    """Blender's Placeholders for the lines stage: an empty file marks a frame being
+    rendered, so other processes rendering the same range skip it. ``claim()`` is
+    False when the frame is taken; the placeholder is removed if the frame fails."""
+
+    def __init__(self, path, enabled):
+        self.path, self.enabled, self.mine = path, enabled, False
+
+    def claim(self):
+        if not self.enabled:
+            return True
+        os.makedirs(os.path.dirname(self.path), exist_ok=True)
+        try:
+            with open(self.path, "x"):
+                pass
+        except FileExistsError:
+            return False
+        self.mine = True
+        return True
+
+    def release_if_unfinished(self):
+        if self.mine and os.path.exists(self.path) and os.path.getsize(self.path) == 0:
+            os.remove(self.path)
 
 
 def lines_for_passes(p, settings, folder, *, overwrite=False, progress=None, descriptor=None):
@@ -179,7 +231,7 @@ def lines_for_passes(p, settings, folder, *, overwrite=False, progress=None, des
     ``paths`` is empty when the frame exists and ``overwrite`` is off."""
     if not settings.enabled:
         raise ValueError("no line layer is enabled: add one in Render Properties > Expressive > Lines")
-    if is_done(folder, p.frame) and not overwrite:
+    if is_done(folder, p.frame, settings) and not overwrite:
         return [], []
     warnings = list(p.warnings)
     if not p.coverage.any():

@@ -67,13 +67,13 @@ def lines_for_written_frame(scene, frame=None, p=None, descriptor=None):
     st = scene.expressive
     frame = scene.frame_current if frame is None else frame
     folder = export.resolve_folder(st.output_dir)
-    if lines_stage.is_done(folder, frame) and not st.overwrite:
-        _report("kept existing lines of frame %d in %s (enable Overwrite to replace them)"
-                % (frame, folder))
-        return []
     settings = lines_stage.LinesSettings.from_scene(scene)
+    if lines_stage.is_done(folder, frame, settings) and not settings.overwrite:
+        _report("kept existing lines of frame %d: %s (enable Overwrite to replace them)"
+                % (frame, lines_stage.composite_path(folder, frame, settings)))
+        return []
     p = p or _written_passes(scene, frame)
-    export.check_writable(folder)
+    export.check_writable(lines_stage.layer_folder(folder, frame, settings))
     paths, warnings = lines_stage.lines_for_passes(p, settings, folder, overwrite=True,
                                                    descriptor=descriptor)
     for w in warnings:

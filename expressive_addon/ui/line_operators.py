@@ -1,5 +1,7 @@
 """Operators of the line layers: the list, Render Lines, and the compositor link."""
 
+import os
+
 import bpy
 from bpy.props import EnumProperty
 
@@ -134,24 +136,32 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
         if not self._settings.enabled:
             raise ValueError("no line layer is enabled")
         self._folder = export.resolve_folder(st.output_dir)
-        export.check_writable(self._folder)
         self._scene = scene
         self._frames = export.frame_list(scene, st.frames if self.frames == 'SETTING' else self.frames)
-        self._overwrite = st.overwrite
+        export.check_writable(lines_stage.layer_folder(self._folder, self._frames[0],
+                                                       self._settings))
+        self._overwrite = self._settings.overwrite
         self._frame0 = scene.frame_current
         self._i, self._written, self._skipped, self._warnings = 0, 0, 0, []
 
     def _step(self, context):
         frame = self._frames[self._i]
-        if lines_stage.is_done(self._folder, frame) and not self._overwrite:
+        path = lines_stage.composite_path(self._folder, frame, self._settings)
+        hold = lines_stage.Placeholder(path, self._settings.placeholders)
+        exists = os.path.exists(path)
+        if (exists and not self._overwrite) or (not exists and not hold.claim()):
             self._skipped += 1
         else:
-            self._scene.frame_set(frame)
-            p = passes.render_passes(self._scene, frame, engine=self._engine,
-                                     samples=self._samples)
-            inputs = lines_stage.frame_inputs(p, self._settings, self._warnings)
-            comp, layers = lines_stage.draw(inputs, self._settings)
-            lines_stage.write_frame(self._folder, frame, comp, layers, self._settings)
+            try:
+                self._scene.frame_set(frame)
+                p = passes.render_passes(self._scene, frame, engine=self._engine,
+                                         samples=self._samples)
+                inputs = lines_stage.frame_inputs(p, self._settings, self._warnings)
+                comp, layers = lines_stage.draw(inputs, self._settings)
+                lines_stage.write_frame(self._folder, frame, comp, layers, self._settings)
+            except BaseException:
+                hold.release_if_unfinished()
+                raise
             images.set_image(RESULT_IMAGE, comp, float_buffer=False, non_color=False)
             self._warnings += [w for w in p.warnings if w not in self._warnings]
             self._written += 1
@@ -165,7 +175,8 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
             self._scene.frame_set(self._frame0)
         for msg in self._warnings:
             self.report({'WARNING'}, msg)
-        msg = "Drew the lines of %d frame(s) into %s" % (self._written, self._folder)
+        where = lines_stage.layer_folder(self._folder, self._frames[0], self._settings)
+        msg = "Drew the lines of %d frame(s) into %s" % (self._written, where)
         if self._skipped:
             msg += "; kept %d finished frame(s) (enable Overwrite to redo them)" % self._skipped
         if cancelled:

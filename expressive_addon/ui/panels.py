@@ -202,6 +202,7 @@ class EXPRESSIVE_PT_lines(_RenderPanel, bpy.types.Panel):
         layout.prop(st, "lines_background")
         if st.lines_background == 'PAPER':
             layout.prop(st, "paper_color")
+        layout.prop(st, "lines_naming")
         layout.prop(st, "lines_write_layers")
         layout.operator("expressive.render_lines", icon='RENDER_STILL')
         layout.prop(st, "lines_on_render")

@@ -324,6 +324,15 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
     paper_color: FloatVectorProperty(name="Paper Colour", description="Background colour for Paper",
                                      subtype='COLOR_GAMMA', size=3, min=0.0, max=1.0,
                                      default=(1.0, 1.0, 1.0))
+    lines_naming: EnumProperty(
+        name="Lines Output", description="Where the composited frames with lines are written",
+        items=[('FOLDER', "Expressive Folder", "lines.<frame>.png in the Output Folder above; "
+                "the Overwrite option above decides about existing frames"),
+               ('SCENE', "Scene Output Path", "The scene's output path (Output properties), as "
+                "Blender names its frames, as PNG; Blender's Overwrite and Placeholders "
+                "settings are honoured, so several machines can share a range")],
+        default='FOLDER',
+    )
     lines_write_layers: BoolProperty(
         name="Layer Images",
         description="Also write each line layer alone (lines_<layer>.<frame>.png, transparent), "

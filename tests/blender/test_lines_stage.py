@@ -330,3 +330,41 @@ def test_one_descriptor_per_frame_for_descriptor_exr_and_ridge_lines(lines_scene
     out = tmp_path / "out"
     assert (out / "descriptor.0001.exr").exists() and (out / "lines.0001.png").exists()
     assert len(calls) == 1
+
+
+def test_scene_output_naming_with_blender_overwrite_and_placeholders(lines_scene, tmp_path,
+                                                                     monkeypatch):
+    scene = lines_scene
+    add_layer('contour', size=2.0)
+    st = scene.expressive
+    st.lines_naming = 'SCENE'
+    st.frames = 'RANGE'
+    scene.frame_start, scene.frame_end = 1, 3
+    scene.render.filepath = str(tmp_path / "render" / "shot_")
+    scene.render.use_overwrite = False
+    scene.render.use_placeholder = True
+    render = tmp_path / "render"
+    render.mkdir()
+    (render / "shot_0002.png").write_bytes(b"")      # another machine is on frame 2
+    assert bpy.ops.expressive.render_lines() == {'FINISHED'}
+    assert read(str(render / "shot_0001.png")).shape == (48, 64, 4)
+    assert read(str(render / "shot_0003.png")).shape == (48, 64, 4)
+    assert (render / "shot_0002.png").read_bytes() == b""    # left to the other machine
+    assert (render / "lines_Occluding_Contours.0001.png").exists()
+    assert scene.render.frame_path(frame=1).startswith(str(render / "shot_0001"))
+    # Blender's Overwrite on: the frames are redone.
+    scene.render.use_overwrite = True
+    before = (render / "shot_0001.png").stat().st_mtime_ns
+    assert bpy.ops.expressive.render_lines(frames='CURRENT') == {'FINISHED'}
+    assert (render / "shot_0001.png").stat().st_mtime_ns != before
+    # A frame that fails leaves no placeholder behind.
+    from expressive_addon.blender import passes as passes_mod
+    scene.render.use_overwrite = False
+    scene.render.filepath = str(tmp_path / "fail" / "shot_")
+
+    def broken(*a, **k):
+        raise RuntimeError("render failed")
+    monkeypatch.setattr(passes_mod, "render_passes", broken)
+    with pytest.raises(RuntimeError, match="render failed"):
+        bpy.ops.expressive.render_lines()
+    assert not (tmp_path / "fail").exists() or os.listdir(tmp_path / "fail") == []
