@@ -12,6 +12,11 @@ frames at once.
 
 class FrameJob:
     _timer = None
+    #: Progress steps per frame (an operator with stages sets more and calls _progress).
+    STAGES = 1
+
+    def _progress(self, context, frame_index, stage=0):
+        context.window_manager.progress_update(frame_index * self.STAGES + stage)
 
     def execute(self, context):
         try:
@@ -19,7 +24,7 @@ class FrameJob:
         except (ValueError, OSError) as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        context.window_manager.progress_begin(0, len(self._frames))
+        context.window_manager.progress_begin(0, len(self._frames) * self.STAGES)
         try:
             while self._step(context):
                 pass
@@ -37,7 +42,7 @@ class FrameJob:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
         wm = context.window_manager
-        wm.progress_begin(0, len(self._frames))
+        wm.progress_begin(0, len(self._frames) * self.STAGES)
         self._timer = wm.event_timer_add(0.05, window=context.window)
         wm.modal_handler_add(self)
         return {'RUNNING_MODAL'}

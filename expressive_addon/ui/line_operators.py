@@ -1,6 +1,7 @@
 """Operators of the line layers: the list, Render Lines, and the compositor link."""
 
 import os
+import time
 
 import bpy
 from bpy.props import EnumProperty
@@ -106,6 +107,7 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
     bl_idname = "expressive.render_lines"
     bl_label = "Render Lines"
     bl_options = {'REGISTER'}
+    STAGES = 3      # progress steps per frame: render, lines, write
 
     frames: EnumProperty(
         name="Frames", description="Which frames to render",
@@ -153,12 +155,22 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
             self._skipped += 1
         else:
             try:
-                self._scene.frame_set(frame)
+                t0 = time.perf_counter()
+                self._scene.frame_set(frame)       # descriptor refresh handlers run here
                 p = passes.render_passes(self._scene, frame, engine=self._engine,
                                          samples=self._samples)
+                self._progress(context, self._i, 1)
+                t1 = time.perf_counter()
                 inputs = lines_stage.frame_inputs(p, self._settings, self._warnings)
-                comp, layers = lines_stage.draw(inputs, self._settings)
+                comp, layers = lines_stage.draw(
+                    inputs, self._settings,
+                    progress=lambda k, n, name: self._progress(context, self._i, 1 + k / max(n, 1)))
+                self._progress(context, self._i, 2)
+                t2 = time.perf_counter()
                 lines_stage.write_frame(self._folder, frame, comp, layers, self._settings)
+                print("Expressive: frame %d (%d/%d): render %.2f s, lines %.2f s, write %.2f s"
+                      % (frame, self._i + 1, len(self._frames), t1 - t0, t2 - t1,
+                         time.perf_counter() - t2))
             except BaseException:
                 hold.release_if_unfinished()
                 raise
@@ -166,7 +178,7 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
             self._warnings += [w for w in p.warnings if w not in self._warnings]
             self._written += 1
         self._i += 1
-        context.window_manager.progress_update(self._i)
+        self._progress(context, self._i)
         return self._i < len(self._frames)
 
     def _finish(self, context, cancelled=False):

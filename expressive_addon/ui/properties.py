@@ -305,7 +305,8 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
     # -- lines (thesis ch. 7-8) ---------------------------------------------
     line_layers: CollectionProperty(type=ExpressiveLineLayer, name="Line Layers",
                                     description="Line layers, drawn in order (first at the bottom)")
-    line_layer_index: IntProperty(name="Active Line Layer", default=0, min=0)
+    line_layer_index: IntProperty(name="Active Line Layer", default=0, min=0,
+                                  description="The line layer shown below the list")
     lines_on_render: BoolProperty(
         name="Lines on Render",
         description="While rendering an animation (Ctrl+F12, or blender -b -a), draw the line "

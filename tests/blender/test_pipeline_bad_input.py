@@ -157,7 +157,8 @@ class Driver:
 
 
 _OT = line_operators.EXPRESSIVE_OT_render_lines
-for _name in ("_prepare", "_step", "_finish", "_fail", "_stop_timer", "execute", "modal"):
+for _name in ("_prepare", "_step", "_finish", "_fail", "_stop_timer", "_progress", "STAGES",
+              "execute", "modal"):
     setattr(Driver, _name, getattr(_OT, _name))
 
 
