@@ -221,6 +221,10 @@ def render_passes(scene, frame=None, *, engine=None, samples=None, resolution=No
         tmpdir = tempfile.mkdtemp(prefix="expressive_passes_")
         tmp_scene = scene.copy()
         tmp_scene.name = "~expressive_passes"
+        st = getattr(tmp_scene, "expressive", None)
+        if st is not None:  # the copy's own render must not run the after-frame stages
+            st.descriptor_on_render = False
+            st.lines_on_render = False
         _configure(tmp_scene, eng, frame, vl_name, samples, resolution, resolution_percentage)
         _add_aovs(tmp_scene.view_layers[vl_name], aovs, material_override)
         cam_info = _camera_info(tmp_scene)

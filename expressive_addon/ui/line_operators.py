@@ -243,9 +243,37 @@ class EXPRESSIVE_OT_lines_to_compositor(bpy.types.Operator):
         return {'FINISHED'}
 
 
+class EXPRESSIVE_OT_render_key(bpy.types.Operator):
+    """F12 and Ctrl+F12 with the Expressive toggle on: render with the lines stage (Render
+    Image / Render Animation). With the toggle off the key goes on to Blender's own render"""
+    bl_idname = "expressive.render_key"
+    bl_label = "Render (Expressive)"
+    bl_options = {'REGISTER'}
+
+    animation: bpy.props.BoolProperty(name="Animation", default=False,
+                                      description="The frame range (Ctrl+F12) instead of the "
+                                                  "current frame (F12)")
+
+    def _active(self, context):
+        st = getattr(context.scene, "expressive", None) if context.scene else None
+        return (st is not None and st.enabled and any(l.enabled for l in st.line_layers)
+                and EXPRESSIVE_OT_render_lines.poll(context))
+
+    def invoke(self, context, event):
+        if not self._active(context):
+            return {'PASS_THROUGH'}     # Blender's F12 / Ctrl+F12 keymap item runs
+        return bpy.ops.expressive.render_lines(
+            'INVOKE_DEFAULT', frames='RANGE' if self.animation else 'CURRENT')
+
+    def execute(self, context):
+        if not self._active(context):
+            return {'PASS_THROUGH'}
+        return bpy.ops.expressive.render_lines(frames='RANGE' if self.animation else 'CURRENT')
+
+
 CLASSES = (EXPRESSIVE_OT_line_layer_add, EXPRESSIVE_OT_line_layer_remove,
            EXPRESSIVE_OT_line_layer_move, EXPRESSIVE_OT_render_lines,
-           EXPRESSIVE_OT_lines_to_compositor)
+           EXPRESSIVE_OT_lines_to_compositor, EXPRESSIVE_OT_render_key)
 
 
 def _render_menu(self, context):
@@ -260,11 +288,30 @@ def _render_menu(self, context):
 _register_classes, _unregister_classes = bpy.utils.register_classes_factory(CLASSES)
 
 
+_keymaps = []
+
+
+def _add_keys():
+    """F12 / Ctrl+F12 in the add-on keyconfig (none in background mode)."""
+    kc = bpy.context.window_manager.keyconfigs.addon if bpy.context.window_manager else None
+    if kc is None:
+        return
+    km = kc.keymaps.new(name="Screen", space_type='EMPTY')
+    for ctrl, anim in ((False, False), (True, True)):
+        kmi = km.keymap_items.new(EXPRESSIVE_OT_render_key.bl_idname, 'F12', 'PRESS', ctrl=ctrl)
+        kmi.properties.animation = anim
+        _keymaps.append((km, kmi))
+
+
 def register():
     _register_classes()
     bpy.types.TOPBAR_MT_render.append(_render_menu)
+    _add_keys()
 
 
 def unregister():
+    for km, kmi in _keymaps:
+        km.keymap_items.remove(kmi)
+    _keymaps.clear()
     bpy.types.TOPBAR_MT_render.remove(_render_menu)
     _unregister_classes()

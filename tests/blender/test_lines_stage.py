@@ -301,15 +301,21 @@ def test_expressive_toggle_drives_plain_animation_renders(lines_scene, tmp_path)
     assert not scene.expressive.lines_on_render and not scene.expressive.refresh_descriptor
 
 
-def test_render_menu_entries_are_removed_on_unregister():
+def test_render_menu_entries_and_f12_keys_are_removed_on_unregister():
     import expressive_addon
     from expressive_addon.ui import line_operators
     expressive_addon.register()
+    km = bpy.context.window_manager.keyconfigs.addon.keymaps.get("Screen")
     try:
         assert line_operators._render_menu in bpy.types.TOPBAR_MT_render._dyn_ui_initialize()
+        keys = [(k.type, k.ctrl, k.properties.animation) for k in km.keymap_items
+                if k.idname == "expressive.render_key"]
+        assert sorted(keys) == [('F12', False, False), ('F12', True, True)]
     finally:
         expressive_addon.unregister()
     assert line_operators._render_menu not in bpy.types.TOPBAR_MT_render._dyn_ui_initialize()
+    km = bpy.context.window_manager.keyconfigs.addon.keymaps.get("Screen")
+    assert km is None or not [k for k in km.keymap_items if k.idname == "expressive.render_key"]
 
 
 def test_one_descriptor_per_frame_for_descriptor_exr_and_ridge_lines(lines_scene, tmp_path,
@@ -368,3 +374,21 @@ def test_scene_output_naming_with_blender_overwrite_and_placeholders(lines_scene
     with pytest.raises(RuntimeError, match="render failed"):
         bpy.ops.expressive.render_lines()
     assert not (tmp_path / "fail").exists() or os.listdir(tmp_path / "fail") == []
+
+
+def test_f12_key_operator_runs_the_pipeline_only_with_the_toggle(lines_scene, tmp_path,
+                                                                  monkeypatch):
+    from expressive_addon.blender import render_hooks
+    add_layer('contour', size=2.0)
+    st = lines_scene.expressive
+    assert bpy.ops.expressive.render_key() == {'PASS_THROUGH'}      # toggle off: Blender's F12
+    assert not (tmp_path / "out").exists()
+    st.enabled = True
+    st.descriptor_on_render = True
+    hooks = []
+    monkeypatch.setattr(render_hooks, "lines_for_written_frame", lambda *a, **k: hooks.append(a))
+    monkeypatch.setattr(render_hooks, "descriptor_for_written_frame",
+                        lambda *a, **k: hooks.append(a))
+    assert bpy.ops.expressive.render_key() == {'FINISHED'}
+    assert (tmp_path / "out" / "lines.0001.png").exists()
+    assert hooks == []          # the pass render's own write did not run the stages again
