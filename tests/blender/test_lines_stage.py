@@ -251,7 +251,9 @@ expressive_addon.unregister()
 
 
 def test_split_range_gives_byte_identical_frames_on_the_deforming_demo(tmp_path):
-    blend = os.path.join(ROOT, "demo_blend", "deforming.blend")
+    from demo_blend import build_demos
+    build_demos.main(["--out", str(tmp_path / "demo"), "--only", "deforming"])
+    blend = str(tmp_path / "demo" / "deforming.blend")
     whole, split = str(tmp_path / "whole"), str(tmp_path / "split")
     _run(SPLIT.format(blend=blend, out=whole, a=1, b=3))
     _run(SPLIT.format(blend=blend, out=split, a=1, b=1))
