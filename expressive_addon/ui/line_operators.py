@@ -6,7 +6,8 @@ import time
 import bpy
 from bpy.props import EnumProperty
 
-from ..blender import export, images, lines_compositor, lines_stage, passes
+from ..blender import export, exr, images, lines_compositor, lines_stage, passes
+from ..core import aov
 from .frame_job import FrameJob
 from .properties import LINE_KINDS
 
@@ -168,6 +169,8 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
                 self._progress(context, self._i, 2)
                 t2 = time.perf_counter()
                 lines_stage.write_frame(self._folder, frame, comp, layers, self._settings)
+                if self._scene.expressive.keep_passes:
+                    self._keep_passes(p, inputs)
                 print("Expressive: frame %d (%d/%d): render %.2f s, lines %.2f s, write %.2f s"
                       % (frame, self._i + 1, len(self._frames), t1 - t0, t2 - t1,
                          time.perf_counter() - t2))
@@ -180,6 +183,15 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
         self._i += 1
         self._progress(context, self._i)
         return self._i < len(self._frames)
+
+    def _keep_passes(self, p, inputs):
+        """passes.<frame>.exr (with the descriptor when Descriptor AOVs is on)."""
+        st = self._scene.expressive
+        extra = meta = None
+        if st.export_descriptor:
+            extra = aov.descriptor_layers(inputs.get_descriptor())
+            meta = self._settings.descriptor.metadata()
+        p.save(exr.frame_path(self._folder, p.frame), extra, meta)
 
     def _finish(self, context, cancelled=False):
         context.window_manager.progress_end()

@@ -50,7 +50,7 @@ class EXPRESSIVE_PT_main(_RenderPanel, bpy.types.Panel):
 
 
 class EXPRESSIVE_PT_output(_RenderPanel, bpy.types.Panel):
-    bl_label = "Passes"
+    bl_label = "Output"
     bl_idname = "EXPRESSIVE_PT_output"
     bl_parent_id = EXPRESSIVE_PT_main.bl_idname
 
@@ -64,6 +64,9 @@ class EXPRESSIVE_PT_output(_RenderPanel, bpy.types.Panel):
         layout.prop(st, "samples")
         layout.prop(st, "overwrite")
         layout.prop(st, "export_descriptor")
+        layout.prop(st, "keep_passes")
+        layout.prop(st, "lines_naming")
+        layout.prop(st, "lines_write_layers")
         layout.operator("expressive.export_passes", icon='RENDER_ANIMATION')
 
 

@@ -334,6 +334,13 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
                 "settings are honoured, so several machines can share a range")],
         default='FOLDER',
     )
+    keep_passes: BoolProperty(
+        name="Keep Passes",
+        description="Render Image / Render Animation also keep each frame's float passes "
+                    "(normal, depth, beauty, object index; the descriptor too with Descriptor "
+                    "AOVs) as passes.<frame>.exr in the Output Folder, for compositing",
+        default=False,
+    )
     lines_write_layers: BoolProperty(
         name="Layer Images",
         description="Also write each line layer alone (lines_<layer>.<frame>.png, transparent), "

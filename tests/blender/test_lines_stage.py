@@ -394,3 +394,15 @@ def test_f12_key_operator_runs_the_pipeline_only_with_the_toggle(lines_scene, tm
     assert bpy.ops.expressive.render_key() == {'FINISHED'}
     assert (tmp_path / "out" / "lines.0001.png").exists()
     assert hooks == []          # the pass render's own write did not run the stages again
+
+
+def test_keep_passes_writes_the_frame_passes_and_descriptor(lines_scene, tmp_path):
+    from expressive_addon.blender import passes as passes_mod
+    add_layer('ridge')
+    lines_scene.expressive.keep_passes = True
+    assert bpy.ops.expressive.render_lines() == {'FINISHED'}
+    kept = passes_mod.Passes.load(str(tmp_path / "out" / "passes.0001.exr"))
+    assert kept.depth.shape == (48, 64) and np.isfinite(kept.depth[24, 32])
+    from expressive_addon.blender import exr as exr_mod
+    layers, _ = exr_mod.read_layers(str(tmp_path / "out" / "passes.0001.exr"))
+    assert "k1" in layers
