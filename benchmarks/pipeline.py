@@ -112,6 +112,9 @@ from expressive_addon.blender import (  # noqa: E402
     passes, raster)
 from expressive_addon.core import line_layers  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _machine import log, cpu_model, load_average  # noqa: E402
+
 ENGINES = {"CYCLES": compat.CYCLES, "EEVEE": compat.EEVEE}
 #: Resolution percentage of the untimed warm-up renders.
 WARM_PERCENTAGE = 25
@@ -119,30 +122,8 @@ MB = 2.0 ** 20
 VERBOSE = False
 
 
-def log(msg=""):
-    print(msg, flush=True)
-
-
 # --------------------------------------------------------------------------
 # machine, process
-
-
-def cpu_model():
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def load_average():
-    try:
-        return "%.2f %.2f %.2f" % os.getloadavg()
-    except OSError:
-        return "?"
 
 
 def proc_status_kb(key):

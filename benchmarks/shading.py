@@ -48,7 +48,6 @@ only shader compilation there; use more --repeats for EEVEE on such machines.
 import argparse
 import contextlib
 import os
-import platform
 import statistics
 import sys
 import time
@@ -64,22 +63,10 @@ from demo_blend import build_demos  # noqa: E402
 from expressive_addon.blender import (  # noqa: E402
     compat, descriptor_frames, gpu_descriptor, materials, raster)
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from _machine import log, cpu_model  # noqa: E402
+
 ENGINES = {"CYCLES": compat.CYCLES, "EEVEE": compat.EEVEE}
-
-
-def log(msg=""):
-    print(msg, flush=True)
-
-
-def cpu_model():
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.lower().startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def gl_description():
