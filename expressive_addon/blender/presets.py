@@ -73,6 +73,10 @@ def apply(scene, preset, objects=()):
                         sock = node.inputs.get(name)
                         if sock is not None and hasattr(sock, "default_value"):
                             sock.default_value = value
+    if st.enabled:     # the pipeline is on: run the stages the new look uses
+        st.lines_on_render = any(l.enabled for l in st.line_layers)
+        if made:
+            st.refresh_descriptor = True
     return made
 
 

@@ -55,6 +55,8 @@ class EXPRESSIVE_OT_line_layer_add(bpy.types.Operator):
         for key, value in _NEW_LAYER[self.kind].items():
             setattr(layer, key, value)
         st.line_layer_index = len(st.line_layers) - 1
+        if st.enabled:
+            st.lines_on_render = True     # the pipeline is on: draw the new layer too
         return {'FINISHED'}
 
 

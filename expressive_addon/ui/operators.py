@@ -169,6 +169,8 @@ changed: Restore Original Materials puts them back"""
         made = []
         for obj in _selected_meshes(context):
             made += materials.apply_style(obj, self.style, self.object_space)
+        if made and scene.expressive.enabled and not self.object_space:
+            scene.expressive.refresh_descriptor = True   # the pipeline is on: refresh per frame
         for msg in materials.style_problems(scene, self.style, self.object_space):
             self.report({'WARNING'}, msg)
         self.report({'INFO'}, "%s on %d material slot(s); originals kept" % (st["label"], len(made)))

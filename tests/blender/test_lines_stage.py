@@ -301,6 +301,12 @@ def test_expressive_toggle_drives_plain_animation_renders(lines_scene, tmp_path)
     # Off again: the stages it turned on are off.
     scene.expressive.enabled = False
     assert not scene.expressive.lines_on_render and not scene.expressive.refresh_descriptor
+    # On with no layer yet: adding one while on turns its stage on.
+    scene.expressive.line_layers.clear()
+    scene.expressive.enabled = True
+    assert not scene.expressive.lines_on_render
+    add_layer('valley')
+    assert scene.expressive.lines_on_render
 
 
 def test_render_menu_entries_and_f12_keys_are_removed_on_unregister():
