@@ -286,8 +286,9 @@ def _render_lines_frames(scene, frames, folder, overwrite):
             p = passes.render_passes(scene, f)
             t1 = time.perf_counter()
             warnings = []
-            comp, layers = lines_stage.draw(lines_stage.frame_inputs(p, settings, warnings),
-                                            settings)
+            inputs = lines_stage.frame_inputs(
+                p, settings, warnings, matrices=lines_stage.object_matrices(scene, p.object_names))
+            comp, layers = lines_stage.draw(inputs, settings)
             if settings.write_layers:
                 lines_stage.write_layer_images(folder, f, layers)
             images.write_png(final, comp)      # last: a frame file that exists is complete

@@ -111,14 +111,45 @@ def load_footprint(path):
     return np.clip(a[..., :3].mean(axis=2) if a.shape[2] >= 3 else a[..., 0], 0, 1)
 
 
-def frame_inputs(p, settings, warnings=None, descriptor=None):
+def object_matrices(scene, names):
+    """``{name: world-to-object 4x4}`` of the named objects at the scene's current frame."""
+    import bpy
+    out = {}
+    for name in names:
+        ob = bpy.data.objects.get(name)
+        if ob is not None:
+            out[name] = np.linalg.inv(np.array(ob.matrix_world, np.float64))
+    return out
+
+
+def object_anchor(world, slots, names, matrices):
+    """World positions -> each front object's own coordinates (where its matrix is known):
+    noise anchored there follows the object as it moves, rotates or scales."""
+    if slots is None or not matrices:
+        return world
+    out = world.copy()
+    for i, name in enumerate(names):
+        m = matrices.get(name)
+        if m is None:
+            continue
+        mask = slots == i + 1
+        if mask.any():
+            pts = world[mask].astype(np.float64)
+            out[mask] = (pts @ m[:3, :3].T + m[:3, 3]).astype(np.float32)
+    return out
+
+
+def frame_inputs(p, settings, warnings=None, descriptor=None, matrices=None):
     """:class:`core.line_layers.FrameInputs` of a :class:`passes.Passes`. ``descriptor``:
-    the frame's descriptor when it is already computed (else computed if a layer needs it)."""
+    the frame's descriptor when it is already computed (else computed if a layer needs it).
+    ``matrices``: :func:`object_matrices` of the frame, for noise fixed on the objects
+    (else it is fixed in world space)."""
     display = colour.to_display(p.beauty[..., :3], settings.view, warnings)
     cam = p.camera
     try:
         anchor = core_camera.unproject(p.depth, cam.projection, cam.projection_matrix,
                                        cam.matrix_world, cam.full_size, cam.region)
+        anchor = object_anchor(anchor, p.object_slots, p.object_names, matrices)
     except ValueError:
         anchor = None
     if descriptor is None:
@@ -226,7 +257,8 @@ class Placeholder:
             os.remove(self.path)
 
 
-def lines_for_passes(p, settings, folder, *, overwrite=False, progress=None, descriptor=None):
+def lines_for_passes(p, settings, folder, *, overwrite=False, progress=None, descriptor=None,
+                     matrices=None):
     """Draw and write the lines of one frame's passes. Returns ``(paths, warnings)``;
     ``paths`` is empty when the frame exists and ``overwrite`` is off."""
     if not settings.enabled:
@@ -236,6 +268,6 @@ def lines_for_passes(p, settings, folder, *, overwrite=False, progress=None, des
     warnings = list(p.warnings)
     if not p.coverage.any():
         warnings.append("frame %d shows no surface: its lines are empty" % p.frame)
-    inputs = frame_inputs(p, settings, warnings, descriptor)
+    inputs = frame_inputs(p, settings, warnings, descriptor, matrices)
     comp, layers = draw(inputs, settings, progress)
     return write_frame(folder, p.frame, comp, layers, settings), warnings

@@ -93,6 +93,9 @@ class Passes:
     object_names: list = field(default_factory=list)  # names seen in this frame
     warnings: list = field(default_factory=list)
     aovs: dict = field(default_factory=dict)  # shader AOVs asked for, by name
+    #: (H, W) int16: 1 + the index in ``object_names`` of the front object, 0 where none
+    #: (from Cryptomatte; not saved in EXR files). None when unknown.
+    object_slots: np.ndarray = None
 
     @property
     def shape(self):
@@ -403,16 +406,17 @@ def _assemble(channels, header, vl, cam, frame, eng, names):
     normal = np.where(coverage[..., None], normal / safe[..., None], 0.0).astype(np.float32)
     depth = np.where(coverage, depth, np.inf).astype(np.float32)
 
-    object_index, seen = _object_index(channels, header, vl, names, (h, w))
+    object_index, seen, slots = _object_index(channels, header, vl, names, (h, w))
     if not coverage.any():
         warnings.append("frame %d is all background: no object is in view of the camera" % frame)
     return Passes(normal=normal, depth=depth, coverage=coverage, beauty=beauty,
                   object_index=object_index, camera=cam, frame=frame, engine=eng,
-                  object_names=seen, warnings=warnings)
+                  object_names=seen, warnings=warnings, object_slots=slots)
 
 
 def _object_index(channels, header, vl, names, shape):
-    """Object.pass_index of the front-most object per pixel, from Cryptomatte rank 0.
+    """``(pass_index, names seen, slots)`` of the front-most object per pixel, from
+    Cryptomatte rank 0 (slots: 1 + index in the sorted names, 0 where none).
 
     EEVEE has no IndexOB pass, Cryptomatte works in both engines: its id is a
     hash of the object name, and the file's manifest maps names to hashes.
@@ -428,13 +432,17 @@ def _object_index(channels, header, vl, names, shape):
             except ValueError:
                 manifest = None  # Blender writes an empty manifest when nothing is in view
     out = np.zeros(shape, np.int32)
-    seen = []
+    slots = np.zeros(shape, np.int16)
     if ids is None or manifest is None:
-        return out, seen
+        return out, [], None
     bits = np.ascontiguousarray(ids[0], dtype=np.float32).view(np.uint32)
+    masks = {}
     for name, hexhash in manifest.items():
         mask = bits == np.uint32(int(hexhash, 16))
         if mask.any() and name in names:
             out[mask] = names[name]
-            seen.append(name)
-    return out, sorted(seen)
+            masks[name] = mask
+    seen = sorted(masks)
+    for i, name in enumerate(seen):
+        slots[masks[name]] = i + 1
+    return out, seen, slots

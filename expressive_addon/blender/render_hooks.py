@@ -74,8 +74,9 @@ def lines_for_written_frame(scene, frame=None, p=None, descriptor=None):
         return []
     p = p or _written_passes(scene, frame)
     export.check_writable(lines_stage.layer_folder(folder, frame, settings))
-    paths, warnings = lines_stage.lines_for_passes(p, settings, folder, overwrite=True,
-                                                   descriptor=descriptor)
+    paths, warnings = lines_stage.lines_for_passes(
+        p, settings, folder, overwrite=True, descriptor=descriptor,
+        matrices=lines_stage.object_matrices(scene, p.object_names))
     for w in warnings:
         _report(w)
     return paths

@@ -767,10 +767,28 @@ def _jitter(col, amount, eta_h, eta_v):
 
 
 def _nearest(A, sr, sc):
+    """The anchor at the pixel nearest to each skeleton point, or, where that one is not
+    finite (a contour's skeleton lies on the silhouette, half of its pixels are
+    background), at the nearest finite corner of the skeleton point's pixel cell."""
     H, W = A.shape[:2]
-    ri = np.clip(np.rint(np.nan_to_num(sr)), 0, H - 1).astype(int)
-    ci = np.clip(np.rint(np.nan_to_num(sc)), 0, W - 1).astype(int)
-    return A[ri, ci]
+    r, c = np.nan_to_num(sr), np.nan_to_num(sc)
+    ri = np.clip(np.rint(r), 0, H - 1).astype(int)
+    ci = np.clip(np.rint(c), 0, W - 1).astype(int)
+    out = A[ri, ci]
+    bad = ~np.all(np.isfinite(out), axis=-1)
+    if bad.any():
+        r0, c0 = np.floor(r[bad]), np.floor(c[bad])
+        fill = out[bad]
+        todo = np.ones(fill.shape[0], bool)
+        for dr, dc in ((0, 0), (0, 1), (1, 0), (1, 1)):
+            rr = np.clip(r0 + dr, 0, H - 1).astype(int)
+            cc = np.clip(c0 + dc, 0, W - 1).astype(int)
+            cand = A[rr, cc]
+            ok = todo & np.all(np.isfinite(cand), axis=-1)
+            fill[ok] = cand[ok]
+            todo &= ~ok
+        out[bad] = fill
+    return out
 
 
 #: Parameters of the named procedural footprints.

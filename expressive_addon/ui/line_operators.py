@@ -164,7 +164,9 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
                                          samples=self._samples)
                 self._progress(context, self._i, 1)
                 t1 = time.perf_counter()
-                inputs = lines_stage.frame_inputs(p, self._settings, self._warnings)
+                inputs = lines_stage.frame_inputs(
+                    p, self._settings, self._warnings,
+                    matrices=lines_stage.object_matrices(self._scene, p.object_names))
                 comp, layers = lines_stage.draw(
                     inputs, self._settings,
                     progress=lambda k, n, name: self._progress(context, self._i, 1 + k / max(n, 1)))

@@ -412,3 +412,32 @@ def test_keep_passes_writes_the_frame_passes_and_descriptor(lines_scene, tmp_pat
     from expressive_addon.blender import exr as exr_mod
     layers, _ = exr_mod.read_layers(str(tmp_path / "out" / "passes.0001.exr"))
     assert "k1" in layers
+
+
+def test_noise_follows_a_rotating_object_not_the_world(sphere_scene, registered):
+    """A sphere turned 90 degrees about the view axis: its image is the same disk, and the
+    coherent noise that the brushes read (at the anchors of the frame inputs) turns with it."""
+    import math
+    from expressive_addon.blender import passes as passes_mod
+    from expressive_addon.core import brushes
+    scene = sphere_scene('ORTHO', 'CYCLES', size=(64, 64))
+    scene.cycles.samples = 2
+    settings = lines_stage.LinesSettings([])
+
+    def noise(object_space=True):
+        p = passes_mod.render_passes(scene, 1)
+        m = lines_stage.object_matrices(scene, p.object_names) if object_space else None
+        a = lines_stage.frame_inputs(p, settings, matrices=m).anchor
+        return np.where(p.coverage, brushes.value_noise(a, scale=0.3), np.nan)
+
+    n0, w0 = noise(), noise(object_space=False)
+    scene.objects["Sphere"].rotation_euler[2] = math.pi / 2
+    n1, w1 = noise(), noise(object_space=False)
+    inner = np.isfinite(n0) & np.isfinite(n1) & np.isfinite(np.rot90(n0))
+    assert inner.sum() > 1000 and np.nanstd(n0) > 0.05
+    # Object space: the noise turned with the sphere (counter-clockwise, like np.rot90).
+    d = np.abs(n1 - np.rot90(n0))[inner]
+    assert d.max() < 0.01 and d.mean() < 1e-3           # up to the rim's depth noise
+    # World space (no matrices): it stayed where it was while the sphere turned.
+    assert np.abs(w1 - w0)[inner].mean() < 1e-3
+    assert np.abs(w1 - np.rot90(w0))[inner].mean() > 0.05

@@ -397,3 +397,13 @@ def test_render_is_deterministic_with_every_noise():
     assert np.array_equal(a, render(p, "pencil", **kw))
     assert np.array_equal(a, render(Profiles(**{k: np.array(v) for k, v in p.__dict__.items()}),
                                     "pencil", **kw))
+
+
+def test_skeleton_anchor_falls_back_to_a_finite_neighbour():
+    """A contour's skeleton lies on the silhouette: where the nearest pixel is background
+    (anchor NaN), the noise is read at a finite corner of the skeleton's cell, not 0.5."""
+    A = np.full((4, 4, 3), np.nan)
+    A[:, :2] = np.arange(8, dtype=float).reshape(4, 2)[..., None]
+    out = brushes._nearest(A, np.array([1.0, 2.0]), np.array([1.6, 1.4]))
+    assert np.all(np.isfinite(out))
+    assert np.allclose(out[0], A[1, 1]) and np.allclose(out[1], A[2, 1])
