@@ -1,7 +1,9 @@
 """What the benchmarks print about the machine they ran on (shared by the scripts)."""
 
+import contextlib
 import os
 import platform
+import sys
 
 
 def log(msg=""):
@@ -24,3 +26,22 @@ def load_average():
         return "%.2f %.2f %.2f" % os.getloadavg()
     except OSError:
         return "?"
+
+
+@contextlib.contextmanager
+def quiet_stdout(enabled=True):
+    """Blender's render log goes straight to file descriptor 1: send it to /dev/null
+    while ``enabled`` (the scripts' --verbose turns it off)."""
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)

@@ -113,6 +113,7 @@ from expressive_addon.blender import (  # noqa: E402
 from expressive_addon.core import line_layers  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _machine  # noqa: E402
 from _machine import log, cpu_model, load_average  # noqa: E402
 
 ENGINES = {"CYCLES": compat.CYCLES, "EEVEE": compat.EEVEE}
@@ -158,22 +159,8 @@ def ru_maxrss():
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
 
 
-@contextlib.contextmanager
 def quiet_stdout():
-    """Blender's render log goes straight to file descriptor 1: to /dev/null unless --verbose."""
-    if VERBOSE:
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
+    return _machine.quiet_stdout(not VERBOSE)
 
 
 def median(xs):

@@ -46,7 +46,6 @@ only shader compilation there; use more --repeats for EEVEE on such machines.
 """
 
 import argparse
-import contextlib
 import os
 import statistics
 import sys
@@ -64,6 +63,7 @@ from expressive_addon.blender import (  # noqa: E402
     compat, descriptor_frames, gpu_descriptor, materials, raster)
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _machine  # noqa: E402
 from _machine import log, cpu_model  # noqa: E402
 
 ENGINES = {"CYCLES": compat.CYCLES, "EEVEE": compat.EEVEE}
@@ -98,21 +98,8 @@ def build_scene(resolution, percentage, samples):
 VERBOSE = False
 
 
-@contextlib.contextmanager
 def quiet_stdout():
-    if VERBOSE:
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
+    return _machine.quiet_stdout(not VERBOSE)
 
 
 def render_ms(scene):
