@@ -47,6 +47,7 @@ only shader compilation there; use more --repeats for EEVEE on such machines.
 
 import argparse
 import os
+import platform
 import statistics
 import sys
 import time
