@@ -105,8 +105,9 @@ class EXPRESSIVE_OT_line_layer_move(bpy.types.Operator):
 
 class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
     """Render the current frame or the frame range and draw the line layers over it. Each frame
-    is written as lines.<frame>.png (and one image per layer) into the output folder; Esc stops
-    after the current frame and keeps the finished ones"""
+    is written as lines.<frame>.png (and one image per layer) into the output folder, or at the
+    scene's output path (Lines Output); Esc stops after the current frame and keeps the
+    finished ones"""
     bl_idname = "expressive.render_lines"
     bl_label = "Render Lines"
     bl_options = {'REGISTER'}
@@ -118,7 +119,6 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
                ('CURRENT', "Current Frame", "The current frame only"),
                ('RANGE', "Frame Range", "The scene's frame range")],
         default='SETTING', options={'SKIP_SAVE'})
-
 
     @classmethod
     def poll(cls, context):
