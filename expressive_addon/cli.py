@@ -245,10 +245,14 @@ def _prepare(scene, args):
 def _apply_preset(scene, name):
     from .blender import presets
     try:
-        path = name if name.lower().endswith(".json") else presets.shipped().get(name)
-        if path is None:
-            raise BadInput("no preset named %r; shipped: %s" % (
-                name, ", ".join(sorted(presets.shipped()))))
+        if name.lower().endswith(".json"):
+            path = name
+        else:
+            shipped = presets.shipped()
+            path = shipped.get(name)
+            if path is None:
+                raise BadInput("no preset named %r; shipped: %s" % (
+                    name, ", ".join(sorted(shipped))))
         preset = presets.load(path)
     except ValueError as exc:
         raise BadInput(str(exc)) from None
@@ -260,13 +264,15 @@ def _apply_preset(scene, name):
 def _render_lines_frames(scene, frames, folder, overwrite):
     """Frames through the lines stage: render passes + beauty, lines, composite."""
     import bpy
-    from .blender import images, lines_stage, passes
+    from .blender import lines_stage, passes
 
     try:
         settings = lines_stage.LinesSettings.from_scene(scene)
     except ValueError as exc:
         _err(str(exc))
         return EXIT_BAD_INPUT
+    # The command's own naming: DIR/frame_####.png, the layer images beside it.
+    settings.scene_frame_path = lambda f: os.path.join(folder, "frame_%04d.png" % f)
     n = len(frames)
     _out("rendering %d frame%s of %r (%s) with %d line layer(s) into %s"
          % (n, "" if n == 1 else "s", bpy.data.filepath, scene.render.engine,
@@ -274,7 +280,7 @@ def _render_lines_frames(scene, frames, folder, overwrite):
     t_all = time.perf_counter()
     rendered = skipped = 0
     for i, f in enumerate(frames, 1):
-        final = os.path.join(folder, "frame_%04d.png" % f)
+        final = lines_stage.composite_path(folder, f, settings)
         if os.path.exists(final) and not overwrite:
             _out("frame %d (%d/%d) skipped: %s exists (use --overwrite)"
                  % (f, i, n, os.path.basename(final)))
@@ -289,9 +295,7 @@ def _render_lines_frames(scene, frames, folder, overwrite):
             inputs = lines_stage.frame_inputs(
                 p, settings, warnings, matrices=lines_stage.object_matrices(scene, p.object_names))
             comp, layers = lines_stage.draw(inputs, settings)
-            if settings.write_layers:
-                lines_stage.write_layer_images(folder, f, layers)
-            images.write_png(final, comp)      # last: a frame file that exists is complete
+            lines_stage.write_frame(folder, f, comp, layers, settings)   # the frame last
             for w in warnings:
                 _out("  warning: " + w)
         except Exception as exc:

@@ -193,7 +193,7 @@ def _pick(a, names, wanted):
 
 
 def load_frame(args, frame):
-    """(FrameInputs, display colour or None, warnings) of one frame."""
+    """The :class:`core.line_layers.FrameInputs` of one frame of the sequences."""
     from .blender import colour
     normal = depth = color = None
     if args.passes:
@@ -255,7 +255,6 @@ def _check_layers(specs, args):
 
 def run(args, out, err):
     from .blender import export, lines_stage
-    from .core import line_layers
     try:
         inputs = [p for p in (args.passes, args.beauty, args.normal, args.depth) if p]
         if not inputs:
@@ -289,8 +288,11 @@ def run(args, out, err):
         background = args.background or ("RENDER" if (args.beauty or args.passes) else "PAPER")
         settings = lines_stage.LinesSettings(specs, background=background,
                                              write_layers=not args.no_layer_images)
-        fps = {s.footprint: lines_stage.load_footprint(s.footprint) for s in specs
-               if s.footprint not in brushes.FOOTPRINTS}
+        for s in specs:                 # read image footprints now: bad ones are bad input
+            try:
+                settings.footprint_image(s)
+            except ValueError as exc:
+                raise BadInput(str(exc)) from None
     except BadInput as exc:
         err(str(exc))
         return 2
@@ -303,11 +305,7 @@ def run(args, out, err):
             continue
         t0 = time.perf_counter()
         try:
-            inp = load_frame(args, f)
-            layers = [(s, line_layers.render_layer(s, inp, footprint_image=fps.get(s.footprint)))
-                      for s in settings.enabled]
-            comp = line_layers.compose([l for _, l in layers], settings.background,
-                                       color=inp.color, paper_color=settings.paper_color)
+            comp, layers = lines_stage.draw(load_frame(args, f), settings)
             lines_stage.write_frame(folder, f, comp, layers, settings)
         except (BadInput, ValueError, OSError, RuntimeError) as exc:
             err("frame %d failed: %s" % (f, exc))

@@ -43,9 +43,7 @@ def to_display(rgb, settings, warnings=None):
     view = settings.get("view", "Standard")
     if settings.get("look") not in (None, "", "None") and warnings is not None:
         warnings.append("look %r is not applied to the lines' background" % settings["look"])
-    out = None
-    if view not in ("Raw",):
-        out = _ocio(a, settings.get("display", "sRGB"), view)
+    out = None if view == "Raw" else _ocio(a, settings.get("display", "sRGB"), view)
     if out is None:
         if view != "Raw" and view != "Standard" and warnings is not None:
             warnings.append("view transform %r unavailable: used Standard" % view)

@@ -68,8 +68,13 @@ def compute(passes, settings, backend=None):
 def aov_layers(passes, settings, backend=None):
     """``(layers, metadata)`` of the descriptor, for :meth:`Passes.save`."""
     desc, used, _msg = compute_with_report(passes, settings, backend)
+    return aov_layers_of(desc, settings, used)
+
+
+def aov_layers_of(desc, settings, backend_used):
+    """``(layers, metadata)`` of a descriptor already computed with ``settings``."""
     meta = settings.metadata()
-    meta["descriptor"]["backend"] = used
+    meta["descriptor"]["backend"] = backend_used
     return aov.descriptor_layers(desc), meta
 
 

@@ -28,6 +28,7 @@ import re
 
 import numpy as np
 
+from ..core import brushes
 from ..core import camera as core_camera
 from ..core import line_layers
 from ..core.line_layers import FrameInputs, LayerSpec
@@ -54,7 +55,10 @@ class LinesSettings:
         self.view = dict(view or {"display": "sRGB", "view": "Standard", "look": "None",
                                   "exposure": 0.0, "gamma": 1.0})
         self.descriptor = descriptor or descriptor_frames.DescriptorSettings(backend='NUMPY')
+        #: Image footprints: layer name -> file ('IMAGE' layers from Blender); other
+        #: footprints that are not built in are file paths themselves.
         self.footprint_paths = dict(footprint_paths or {})
+        self._footprints = {}
         if background not in line_layers.BACKGROUNDS:
             raise ValueError("background must be one of %s; got %r"
                              % (", ".join(line_layers.BACKGROUNDS), background))
@@ -83,6 +87,16 @@ class LinesSettings:
     @property
     def enabled(self):
         return [s for s in self.specs if s.enabled]
+
+    def footprint_image(self, spec):
+        """The (h, w) footprint image of ``spec`` (None for a built-in footprint), read
+        from its file once for all frames. ValueError if it cannot be read."""
+        if spec.footprint in brushes.FOOTPRINTS:
+            return None
+        path = self.footprint_paths.get(spec.name, spec.footprint)
+        if path not in self._footprints:
+            self._footprints[path] = load_footprint(path)
+        return self._footprints[path]
 
 
 def _image_path(img, layer):
@@ -161,15 +175,8 @@ def frame_inputs(p, settings, warnings=None, descriptor=None, matrices=None):
 
 def draw(inputs, settings, progress=None):
     """``(composite RGBA, [(spec, layer RGBA premultiplied)])`` for one frame."""
-    specs = settings.enabled
-    layers = []
-    for i, s in enumerate(specs):
-        if progress is not None:
-            progress(i, len(specs), s.name)
-        img = None
-        if s.footprint == "IMAGE":
-            img = load_footprint(settings.footprint_paths[s.name])
-        layers.append((s, line_layers.render_layer(s, inputs, footprint_image=img)))
+    layers = line_layers.render_layers(settings.specs, inputs,
+                                       footprint=settings.footprint_image, progress=progress)
     comp = line_layers.compose([l for _, l in layers], settings.background,
                                color=inputs.color, paper_color=settings.paper_color)
     return comp, layers

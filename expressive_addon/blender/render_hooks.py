@@ -16,7 +16,6 @@ import os
 
 import bpy
 
-from ..core import aov
 from . import compat, descriptor_frames, export, exr, handlers, lines_stage, passes
 
 _state = {"reported": set()}
@@ -57,9 +56,7 @@ def descriptor_for_written_frame(scene, frame=None, p=None, keep=None):
     desc, used, _msg = descriptor_frames.compute_with_report(p, settings, backend='NUMPY')
     if keep is not None:
         keep.append(desc)
-    meta = settings.metadata()
-    meta["descriptor"]["backend"] = used
-    return p.save(out, aov.descriptor_layers(desc), meta)
+    return p.save(out, *descriptor_frames.aov_layers_of(desc, settings, used))
 
 
 def lines_for_written_frame(scene, frame=None, p=None, descriptor=None):

@@ -219,7 +219,7 @@ def needs(kind):
     }[kind]
 
 
-def _check_inputs(spec, inp, shape):
+def _check_inputs(spec, inp):
     missing = [n for n in needs(spec.kind) if getattr(inp, n) is None]
     if spec.color_source == "RENDER" and inp.color is None:
         missing.append("color")
@@ -261,7 +261,7 @@ def render_layer(spec, inp, *, footprint_image=None):
     built-in footprint name (the caller loads the image)."""
     spec.validate(f"layer {spec.name!r}")
     shape = inp.shape
-    _check_inputs(spec, inp, shape)
+    _check_inputs(spec, inp)
     H, W = shape
     if spec.size > max(H, W):
         raise ValueError(f"layer {spec.name!r}: footprint size {spec.size:g} px is larger than the "
@@ -300,16 +300,17 @@ def render_layer(spec, inp, *, footprint_image=None):
     return out
 
 
-def render_layers(specs, inp, *, footprint_images=None, progress=None):
-    """``[(spec, rgba)]`` for the enabled specs, in order. ``progress(i, n,
-    name)`` is called before each layer (for progress bars and cancel: it may
-    raise to stop)."""
+def render_layers(specs, inp, *, footprint=None, progress=None):
+    """``[(spec, rgba)]`` for the enabled specs, in order. ``footprint(spec)``
+    gives the (h, w) image of a layer whose footprint is not built in (or None).
+    ``progress(i, n, name)`` is called before each layer (for progress bars and
+    cancel: it may raise to stop)."""
     todo = [s for s in specs if s.enabled]
     out = []
     for i, s in enumerate(todo):
         if progress is not None:
             progress(i, len(todo), s.name)
-        img = None if footprint_images is None else footprint_images.get(s.footprint)
+        img = None if footprint is None else footprint(s)
         out.append((s, render_layer(s, inp, footprint_image=img)))
     return out
 

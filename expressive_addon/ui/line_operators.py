@@ -6,8 +6,8 @@ import time
 import bpy
 from bpy.props import EnumProperty
 
-from ..blender import export, exr, images, lines_compositor, lines_stage, passes
-from ..core import aov
+from ..blender import (descriptor_frames, export, exr, images, lines_compositor, lines_stage,
+                       passes)
 from .frame_job import FrameJob
 from .properties import LINE_KINDS
 
@@ -190,11 +190,10 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
 
     def _keep_passes(self, p, inputs):
         """passes.<frame>.exr (with the descriptor when Descriptor AOVs is on)."""
-        st = self._scene.expressive
         extra = meta = None
-        if st.export_descriptor:
-            extra = aov.descriptor_layers(inputs.get_descriptor())
-            meta = self._settings.descriptor.metadata()
+        if self._scene.expressive.export_descriptor:
+            extra, meta = descriptor_frames.aov_layers_of(
+                inputs.get_descriptor(), self._settings.descriptor, 'NUMPY')
         p.save(exr.frame_path(self._folder, p.frame), extra, meta)
 
     def _finish(self, context, cancelled=False):

@@ -128,3 +128,26 @@ def test_runs_as_a_module(tmp_path):
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "o" / "lines.0001.png").exists()
     assert (tmp_path / "o" / "lines_Edges.0001.png").exists()
+
+
+def test_unreadable_footprint_image_is_bad_input(tmp_path, capsys):
+    disk_images(str(tmp_path), frames=(1,))
+    fake = tmp_path / "brush.png"
+    fake.write_bytes(b"not a png")
+    out = tmp_path / "out"
+    rc = cli.main(["lines", "--beauty", str(tmp_path / "photo.####.png"), "--output", str(out),
+                   "--layer", "kind=luminance_edge,footprint=%s" % fake])
+    assert rc == 2 and "footprint" in capsys.readouterr().err
+    assert not out.exists() or not list(out.glob("*.png"))
+
+
+def test_image_footprint_is_read_once_for_all_frames(tmp_path):
+    from expressive_addon.blender import lines_stage
+    from expressive_addon.core.line_layers import LayerSpec
+    brush = tmp_path / "brush.png"
+    images.write_png(str(brush), np.linspace(0, 1, 49, dtype=np.float32).reshape(7, 7))
+    spec = LayerSpec(kind="luminance_edge", footprint=str(brush))
+    settings = lines_stage.LinesSettings([spec])
+    first = settings.footprint_image(spec)
+    assert first.shape == (7, 7) and settings.footprint_image(spec) is first
+    assert settings.footprint_image(LayerSpec(footprint="soft")) is None
