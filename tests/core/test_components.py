@@ -44,4 +44,5 @@ def test_bad_input():
         label(np.zeros(4, bool))
     with pytest.raises(ValueError, match="connectivity"):
         label(np.zeros((2, 2), bool), connectivity=6)
-    assert label(np.zeros((3, 3), bool)) == (label(np.zeros((3, 3), bool))[0], 0)
+    lab, n = label(np.zeros((3, 3), bool))
+    assert n == 0 and not lab.any()
