@@ -1,8 +1,9 @@
 """Temporal coherence of the lines on the turntable, beside Freestyle.
 
 Frame t's line image is warped onto frame t+1 with Blender's Vector pass
-(Cycles, motion blur off; convention in ``tests/lines_flow.py``, checked here
-on a translating cube) and compared with frame t+1's own line image:
+(Cycles, motion blur off; the warp, the residual and the convention are in
+``expressive_addon/core/line_metrics.py``, checked here on a translating cube)
+and compared with frame t+1's own line image:
 
 * residual = sum |warp(L_t) - L_t+1| / sum (warp(L_t) + L_t+1), on line alpha:
   0 for identical images, 1 for lines that do not overlap (1 - Dice overlap
@@ -35,6 +36,7 @@ import lines_flow as lf  # noqa: E402
 from bpy_scenes import add_camera, reset  # noqa: E402
 from demo_blend import build_demos as bd  # noqa: E402
 from expressive_addon.blender import compat, exr, passes  # noqa: E402
+from expressive_addon.core import line_metrics as lm  # noqa: E402
 
 SIZE = (320, 240)
 FRAMES = (1, 2, 3)   # two consecutive pairs: 1 -> 2 and 2 -> 3
@@ -129,16 +131,16 @@ def test_backward_warp_is_exact_on_translations():
     rng = np.random.default_rng(0)
     img = rng.random((40, 50)).astype(np.float32)
     # Integer shift: out[r, c] = img[r + 2, c - 3], exact inside.
-    out = lf.backward_warp(img, -3.0, 2.0)
+    out = lm.backward_warp(img, -3.0, 2.0)
     assert np.array_equal(out[:-2, 3:], img[2:, :-3])
     # Sub-pixel shift of a linear ramp: bilinear interpolation is exact on it.
     rows, cols = np.mgrid[0:40, 0:50].astype(np.float32)
     ramp = 0.3 * rows + 0.7 * cols
-    out = lf.backward_warp(ramp, 0.25, -0.5)
+    out = lm.backward_warp(ramp, 0.25, -0.5)
     assert np.allclose(out[1:, :-1], (0.3 * (rows - 0.5) + 0.7 * (cols + 0.25))[1:, :-1], atol=1e-5)
     # Zero vectors leave the image as it is (channels too).
     rgba = rng.random((8, 9, 4)).astype(np.float32)
-    assert np.array_equal(lf.warp_previous(rgba, np.zeros((8, 9, 4))), rgba)
+    assert np.array_equal(lm.warp_previous(rgba, np.zeros((8, 9, 4))), rgba)
 
 
 def test_vector_convention_on_a_synthetic_move():
@@ -153,25 +155,25 @@ def test_vector_convention_on_a_synthetic_move():
     nxt[8:14, 11:17] = 1
     vec = np.zeros((30, 30, 4), np.float32)
     vec[nxt > 0] = (-3, -2, 0, 0)
-    w = lf.warp_previous(prev, vec)
+    w = lm.warp_previous(prev, vec)
     uncovered = (prev > 0) & (nxt == 0)
     assert np.array_equal(w[~uncovered], nxt[~uncovered])
     assert (w[uncovered] == 1).all()
     # The opposite sign would read the wrong place.
-    assert not np.array_equal(lf.warp_previous(prev, -vec)[nxt > 0], nxt[nxt > 0])
+    assert not np.array_equal(lm.warp_previous(prev, -vec)[nxt > 0], nxt[nxt > 0])
 
 
 def test_residual_and_chamfer():
     a = np.zeros((20, 20), np.float32)
     a[:, 5] = 1
     b = np.roll(a, 1, axis=1)
-    assert lf.residual(a, a) == 0 and lf.residual(a, b) == 1
-    assert lf.residual(a, 0.5 * a) == pytest.approx(0.5 / 1.5)
-    assert lf.chamfer(a, a) == 0 and lf.chamfer(a, b) == pytest.approx(1.0)
+    assert lm.residual(a, a) == 0 and lm.residual(a, b) == 1
+    assert lm.residual(a, 0.5 * a) == pytest.approx(0.5 / 1.5)
+    assert lm.chamfer(a, a) == 0 and lm.chamfer(a, b) == pytest.approx(1.0)
     wide = a + np.roll(a, 1, axis=1)
-    assert lf.chamfer(wide, np.roll(wide, 1, axis=1)) == pytest.approx(0.5)
+    assert lm.chamfer(wide, np.roll(wide, 1, axis=1)) == pytest.approx(0.5)
     with pytest.raises(ValueError):
-        lf.residual(np.zeros((3, 3)), np.zeros((3, 3)))
+        lm.residual(np.zeros((3, 3)), np.zeros((3, 3)))
 
 
 # --------------------------------------------------------------------------
@@ -201,7 +203,7 @@ def test_vector_pass_convention(tmp_path):
     want = np.array([-0.3, -0.15, -0.6, -0.3]) * px
     print("\nVector pass on the moving cube (px): got", np.round(got, 3), "expected", np.round(want, 3))
     assert np.allclose(got, want, atol=0.05), (got, want)
-    assert np.abs(vec[~lf.dilate(p.coverage, 2)]).max() == 0   # background does not move
+    assert np.abs(vec[~lm.dilate(p.coverage, 2)]).max() == 0   # background does not move
 
 
 @pytest.mark.render
@@ -218,7 +220,7 @@ def test_vector_warp_predicts_the_next_beauty(turntable):
                 v = vec.copy()
                 v[..., 0] *= sx
                 v[..., 1] *= sy
-                err[(sx, sy)] = float(np.abs(lf.warp_previous(a, v) - b).mean())
+                err[(sx, sy)] = float(np.abs(lm.warp_previous(a, v) - b).mean())
         none = float(np.abs(a - b).mean())
         print("\nbeauty %d -> %d: mean |error| no warp %.4f, warped %.4f, other signs %s"
               % (t, t1, none, err[(1, 1)], {k: round(e, 4) for k, e in err.items() if k != (1, 1)}))
@@ -255,11 +257,11 @@ def _measure(images, turntable):
     for t, t1 in pairs():
         vec = turntable[t1]["vector"]
         a, b = images[t], images[t1]
-        w = lf.warp_previous(a, vec)
-        m = lf.moving_region(vec)
-        rows.append([lf.residual(w, b), lf.residual(a, b), lf.residual(a[:, ::-1], b),
-                     lf.chamfer(w, b), lf.chamfer(a, b),
-                     lf.residual(w * m, b * m), lf.chamfer(w * m, b * m)])
+        w = lm.warp_previous(a, vec)
+        m = lm.moving_region(vec)
+        rows.append([lm.residual(w, b), lm.residual(a, b), lm.residual(a[:, ::-1], b),
+                     lm.chamfer(w, b), lm.chamfer(a, b),
+                     lm.residual(w * m, b * m), lm.chamfer(w * m, b * m)])
     r = np.mean(rows, axis=0)
     keys = ("residual", "residual_nowarp", "residual_unrelated", "chamfer", "chamfer_nowarp",
             "residual_moving", "chamfer_moving")
