@@ -372,7 +372,8 @@ def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
            scale_with_height=None, color=(0.0, 0.0, 0.0), color_image=None,
            ramp=None, ramp_range=None, anchor=None, paper=0.0,
            interruptions=0.0, noise_scale=8.0, octaves=3, seed=0, exposure=1.0,
-           color_jitter=0.0, wobble=0.0, wobble_rotation=0.0, **weight_args):
+           color_jitter=0.0, wobble=0.0, wobble_rotation=0.0, antialias=True,
+           **weight_args):
     """One line layer: weight, brush, splat, tone map (chapter 8).
 
     mode, weight_args : see :func:`weights`.
@@ -402,6 +403,20 @@ def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
         non-round footprints ('square', 'rough', images).
     The noises use ``noise_scale`` and ``octaves``; every amount at 0 gives
     exactly the image without it.
+    antialias : with the 'disk' footprint (default True), coverage is
+        analytic instead of point-sampled: each output pixel gets
+        :func:`band_coverage` of its distance to the brush (a one-pixel box
+        filter). Ink brushes are then centred on the pixel's *skeleton point*
+        (pixel + offset * direction, the sub-pixel line position the profile
+        fit found) as capsules along the skeleton tangent, and combined by
+        maximum: alpha is the coverage of the union of the brushes (ink's
+        binary sum, tone mapped, is that union), so ink is crisp, of width
+        ``size``, without staircases, and fades in opacity below one pixel.
+        Pencil and airbrush keep eq. 8.1 as it is (brushes at the pixels,
+        summed, Gaussian weights), with anti-aliased disks. A round brush
+        does not turn, so ``wobble_rotation`` leaves it unchanged. False, or
+        any other footprint: point-sampled brushes at the pixels (the
+        previous behaviour).
     Returns (H, W, 4) float32 premultiplied RGBA in [0, 1].
     """
     H, W = profiles.offset.shape
@@ -444,7 +459,7 @@ def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
     off = np.asarray(profiles.offset, _F32).reshape(-1)[idx]
     sc = cc + off * tx                      # skeleton point (col, row)
     sr = rr - off * ty
-    del rr, cc, off
+    del rr, cc
 
     def noise(sd):
         if anchor is None:
@@ -458,7 +473,7 @@ def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
         wa = wa * (1 - interruptions + interruptions * eta)
         keep = np.flatnonzero(wa > _W_MIN)
         idx, wa, tx, ty, sc, sr = idx[keep], wa[keep], tx[keep], ty[keep], sc[keep], sr[keep]
-        sa = sa[keep]
+        sa, off = sa[keep], off[keep]
     # colour
     const = None
     if ramp is not None:
@@ -498,7 +513,17 @@ def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
         disp = np.stack((amt * tx, amt * ty), axis=1)
     if wobble_rotation > 0:
         rot = (_F32(wobble_rotation) * (2 * noise(seed + 19) - 1)).astype(_F32)
-    planes = _accumulate(H, W, idx, wa, col, tx, ty, sa, fp, disp, rot, sparse=True)
+    if antialias and fp.disk:
+        if mode == "ink":
+            planes = _accumulate_coverage(H, W, idx, wa, col, tx, ty, sa, centre_off=off,
+                                          disp=disp, combine="max",
+                                          half_length=CAPSULE_HALF_LENGTH)
+        else:
+            planes = _accumulate_coverage(H, W, idx, wa, col, tx, ty, sa, disp=disp,
+                                          combine="sum")
+    else:
+        planes = _accumulate(H, W, idx, wa, col, tx, ty, sa, fp, disp, rot, sparse=True)
+    del off
     on, V = _rgba_sparse(planes, const)       # the image is 0 outside ``on``
     if paper > 0:
         if anchor is None:
@@ -716,6 +741,120 @@ def _accumulate(H, W, idx, wa, col, tx, ty, sa, fp, disp=None, rot=None, sparse=
         pidx = (on // W + R) * Wp + (on % W + R)
         return on, [a[pidx] for a in acc]
     return [a.reshape(Hp, Wp)[R:R + H, R:R + W].copy() for a in acc]
+
+
+#: Half-length (px) of the capsule an anti-aliased ink pixel paints along its
+#: skeleton's tangent: neighbouring skeleton points are about a pixel apart,
+#: so their capsules join into one band instead of a string of beads.
+CAPSULE_HALF_LENGTH = 0.5
+
+
+def band_coverage(r, width):
+    """Coverage in [0, 1] of a pixel whose centre lies at distance ``r`` >= 0
+    (px) from the centre line of a band ``width`` px wide: the overlap of
+    ``[r - width/2, r + width/2]`` with the pixel's extent ``[-1/2, 1/2]``
+    (a one-pixel box filter across the band). 1 inside a band wider than a
+    pixel, a linear ramp over the pixel at its edge, and at most ``width``
+    for bands thinner than a pixel, which therefore fade instead of breaking
+    into dots. Float32, vectorised."""
+    r = np.asarray(r, _F32)
+    half = np.asarray(width, _F32) * _F32(0.5)
+    hi = np.minimum(r + half, _F32(0.5))
+    lo = np.maximum(r - half, _F32(-0.5))
+    return np.clip(hi - lo, 0, 1).astype(_F32, copy=False)
+
+
+def _accumulate_coverage(H, W, idx, wa, col, tx, ty, sa, centre_off=None, disp=None,
+                         combine="max", half_length=0.0):
+    """Anti-aliased 'disk' brushes: pixel ``idx[i]`` paints, with weight
+    ``wa[i]``, a round brush of diameter ``sa[i]`` whose centre is the pixel
+    moved by ``centre_off[i]`` along its direction (the skeleton point, for
+    ink) and by ``disp[i]``; with ``half_length`` > 0 the brush is a capsule
+    of that half-length along the skeleton tangent ``(-ty, tx)``. The value
+    at an output pixel is ``wa * band_coverage(distance, sa)``, the distance
+    being from the pixel centre to the brush's centre point (or segment).
+
+    combine 'max': alpha is the largest contribution (the coverage of the
+    union of the brushes, the limit of ink's binary sum after tone mapping)
+    and RGB is alpha times the coverage-weighted mean colour; 'sum': eq. 8.1
+    as it is (pencil, airbrush). Returns the sparse ``(on, planes)`` of
+    :func:`_accumulate`: [R, G, B, A] premultiplied for per-pixel colours,
+    [A] for one colour.
+    """
+    per_pixel = np.ndim(col) == 2
+    N = idx.size
+    n_planes = 4 if per_pixel else 1
+    if N == 0:
+        return np.zeros(0, np.intp), [np.zeros(0, _F32) for _ in range(n_planes)]
+    smax = float(sa.max())
+    if smax > max(H, W):
+        raise ValueError(
+            f"footprint of {smax:g} px is larger than the {H}x{W} image; lower scale or size")
+    # centre of each brush relative to its pixel, (x right, y up)
+    cx = np.zeros(N, _F32)
+    cy = np.zeros(N, _F32)
+    if centre_off is not None:
+        cx += centre_off * tx
+        cy += centre_off * ty
+    if disp is not None:
+        cx += disp[:, 0]
+        cy += disp[:, 1]
+    L = _F32(half_length)
+    reach = sa * _F32(0.5) + _F32(0.5) + L + np.sqrt(cx * cx + cy * cy)
+    order = np.argsort(-reach, kind="stable")
+    idx, wa, tx, ty, sa, cx, cy, reach = (a[order] for a in (idx, wa, tx, ty, sa, cx, cy, reach))
+    if per_pixel:
+        col = col[order]
+    neg_reach = -reach
+    R = int(np.ceil(float(reach[0])))
+    Hp, Wp = H + 2 * R, W + 2 * R
+    base = (idx // W + R) * Wp + (idx % W + R)
+    if combine == "max":
+        amax = np.zeros(Hp * Wp, _F32)
+        asum = np.zeros(Hp * Wp, _F32) if per_pixel else None
+    else:
+        amax = None
+        asum = np.zeros(Hp * Wp, _F32)
+    rgb = [np.zeros(Hp * Wp, _F32) for _ in range(3)] if per_pixel else None
+    for dr in range(-R, R + 1):
+        for dc in range(-R, R + 1):
+            dist0 = np.sqrt(dr * dr + dc * dc)
+            n = int(np.searchsorted(neg_reach, _F32(-dist0), side="right"))   # reach >= |o|
+            if n == 0:
+                continue
+            ex = _F32(dc) - cx[:n]
+            ey = _F32(-dr) - cy[:n]
+            if L > 0:
+                dp = ex * tx[:n] + ey * ty[:n]
+                dt = np.maximum(np.abs(ey * tx[:n] - ex * ty[:n]) - L, 0)
+                r = np.sqrt(dp * dp + dt * dt)
+            else:
+                r = np.sqrt(ex * ex + ey * ey)
+            cov = band_coverage(r, sa[:n])
+            sel = np.flatnonzero(cov > 0)
+            if sel.size == 0:
+                continue
+            v = cov[sel] * wa[sel]
+            t = base[sel] + (dr * Wp + dc)
+            if amax is not None:
+                amax[t] = np.maximum(amax[t], v)
+            if asum is not None:
+                asum[t] += v
+            if per_pixel:
+                for ch in range(3):
+                    rgb[ch][t] += v * col[sel, ch]
+    A = amax if amax is not None else asum
+    on = np.flatnonzero(A.reshape(Hp, Wp)[R:R + H, R:R + W])
+    pidx = (on // W + R) * Wp + (on % W + R)
+    a_on = A[pidx]
+    if not per_pixel:
+        return on, [a_on]
+    if amax is not None:
+        # premultiplied colour: alpha times the coverage-weighted mean colour
+        s = asum[pidx]
+        f = np.divide(a_on, s, out=np.zeros_like(a_on), where=s > 0)
+        return on, [rgb[ch][pidx] * f for ch in range(3)] + [a_on]
+    return on, [rgb[ch][pidx] for ch in range(3)] + [a_on]
 
 
 def _rgba(planes, const):

@@ -72,6 +72,8 @@ class LayerSpec:
     pencil_sigma: float = 1.0        # pencil: Gaussian width around the skeleton (px)
     height_scale: float = 0.0        # 0: DEFAULT_HEIGHT_SCALE[kind]
     threshold: float = 0.2           # skip profiles below threshold * height_scale
+    strong: float = 0.5              # hysteresis: a line must reach strong * height_scale somewhere
+    min_length: float = 8.0          # lines shorter than this (px along the line) are specks
     scale_with_height: bool = False  # brush size follows profile height (fig. 8.3b)
     color_source: str = "FIXED"      # COLOR_SOURCES
     color: tuple = (0.0, 0.0, 0.0)   # display-referred RGB
@@ -143,6 +145,8 @@ class LayerSpec:
         number("pencil_sigma", 0, 64, lo_open=True)
         number("height_scale", 0)
         number("threshold", 0, 1)
+        number("strong", 0, 1)
+        number("min_length", 0, 10000)
         number("opacity", 0, 1)
         number("paper", 0, 1)
         number("interruptions", 0, 1)
@@ -248,10 +252,25 @@ def _feature(spec, inp):
 
 
 def profiles_of(spec, inp):
-    """The :class:`lines.Profiles` of one layer's line definition on a frame."""
+    """The :class:`lines.Profiles` of one layer's line definition on a frame,
+    with the pixels of specks made invalid (:func:`lines.hysteresis`: a
+    line is drawn where it stays above ``threshold * height_scale``, reaches
+    ``max(strong, threshold) * height_scale`` somewhere and is at least
+    ``min_length`` px long)."""
     h, theta = _feature(spec, inp)
     gamma = lines.singularity(theta, depth=None if inp.video else inp.depth, video=inp.video)
-    return lines.extract_profiles(h, theta, gamma, samples=int(spec.samples))
+    p = lines.extract_profiles(h, theta, gamma, samples=int(spec.samples))
+    ref = spec.reference_height
+    keep = lines.hysteresis(p, float(spec.threshold) * ref,
+                            max(float(spec.strong), float(spec.threshold)) * ref,
+                            min_length=float(spec.min_length))
+    drop = p.valid & ~keep
+    if drop.any():
+        for a in (p.offset, p.height, p.curvature):
+            a[drop] = 0
+        p.direction[drop] = 0
+        p.valid = keep
+    return p
 
 
 def render_layer(spec, inp, *, footprint_image=None):

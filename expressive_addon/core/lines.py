@@ -64,6 +64,7 @@ __all__ = [
     "singularity",
     "extract_profiles",
     "skeleton_points",
+    "hysteresis",
 ]
 
 KINDS = ("contour", "surface_edge", "luminance_edge", "ridge", "valley", "inflection")
@@ -598,6 +599,54 @@ def extract_profiles(height, direction, singularity=None, samples=4, *, workers=
     _run_bands(band, H, W, nw, workspaces=True)
     return Profiles(offset=out_off, height=out_h, curvature=out_c, step=out_s,
                     direction=out_d, valid=out_v)
+
+
+def hysteresis(profiles: Profiles, low, high, *, min_length=0.0, band=1.0):
+    """Which pixels belong to a line worth drawing: hysteresis on the profile
+    height along each line, and a minimum line length (Canny 1986, applied
+    to the implicit lines of 7.2).
+
+    The pixels *on* a line are those with a valid profile, ``height > low``
+    and a skeleton within ``band`` px (``|offset| <= band``): along every
+    skeleton they form a connected band about two pixels wide. Each
+    8-connected component of them is one line piece. A piece is kept when
+    its height reaches ``high`` somewhere (a strong detail, followed along
+    the line while it stays above ``low``) and when its length, the number
+    of its pixels within half a pixel of the skeleton (about one per pixel
+    of line), is at least ``min_length`` px. Every other valid pixel
+    follows the piece of the pixel nearest to its skeleton point, so a
+    brush's whole cross-section (pencil, airbrush) is kept or dropped with
+    its line.
+
+    Small, weak, isolated responses (specks of noise on a scanned surface,
+    dots of texture) are dropped; long lines are kept whole even where they
+    fade to ``low``. Returns (H, W) bool, True where the pixel's line is
+    kept (always within ``profiles.valid``).
+    """
+    from .components import component_stats, label
+
+    for name, v in (("low", low), ("high", high), ("min_length", min_length), ("band", band)):
+        if not np.isfinite(v) or v < 0:
+            raise ValueError(f"{name} must be finite and >= 0; got {v!r}")
+    valid = np.asarray(profiles.valid, bool)
+    h = np.asarray(profiles.height, _F32)
+    ao = np.abs(np.asarray(profiles.offset, _F32))
+    on = valid & (h > _F32(low)) & (ao <= _F32(band))
+    lab, n = label(on, connectivity=8)
+    if n == 0:
+        return np.zeros_like(valid)
+    _, hmax = component_stats(lab, n, np.where(on, h, -np.inf))
+    length = np.bincount(lab[on & (ao <= 0.5)], minlength=n + 1)
+    good = (hmax >= high) & (length >= min_length)
+    good[0] = False
+    # every valid pixel follows the piece at its skeleton point (nearest pixel)
+    H, W = valid.shape
+    sc, sr = skeleton_points(profiles)
+    ri = np.clip(np.rint(np.nan_to_num(sr)), 0, H - 1).astype(np.intp)
+    ci = np.clip(np.rint(np.nan_to_num(sc)), 0, W - 1).astype(np.intp)
+    at_skel = lab[ri, ci]
+    own = np.where(at_skel > 0, at_skel, lab)
+    return valid & good[own] & (h > _F32(low))
 
 
 def skeleton_points(profiles: Profiles):

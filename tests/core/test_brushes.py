@@ -41,10 +41,29 @@ def single_pixel_profile(n, direction):
                     step=np.ones((n, n), np.float32), direction=dirs, valid=valid)
 
 
-def test_ink_is_binary_and_thin():
+def test_ink_is_crisp_and_thin():
     h, d, _, r = wavy()
     p = extract_profiles(h, d)
     out = render(p, "ink", size=1.0)
+    assert out.dtype == np.float32 and out.shape == (N, N, 4)
+    # Anti-aliased: the lines' cores are opaque, their edges partial.
+    a = out[..., 3]
+    assert a.max() > 0.95 and ((a > 0.1) & (a < 0.9)).sum() > 0.3 * (a > 0.1).sum()
+    assert np.allclose(out[..., :3], 0)                  # black ink
+    a = (a > 0.5).astype(np.float32)
+    for ray in (a[int(C), int(C) + 8:], a[int(C) + 8:, int(C)], a[int(C), :int(C) - 8]):
+        widths = runs(ray > 0)
+        assert len(widths) == 3 and widths.max() <= 2
+    assert runs(np.diagonal(a)[int(C) + 8:] > 0).max() <= 2
+    rings = np.array([24.78, 50.04, 75.23])
+    on = (a > 0) & (r > 8) & (r < 88)
+    assert np.min(np.abs(r[on][:, None] - rings[None]), 1).max() < 1.0
+
+
+def test_ink_point_sampled_is_binary_and_thin():
+    h, d, _, r = wavy()
+    p = extract_profiles(h, d)
+    out = render(p, "ink", size=1.0, antialias=False)
     assert out.dtype == np.float32 and out.shape == (N, N, 4)
     a = out[..., 3]
     assert set(np.unique(a).tolist()) <= {0.0, 1.0}
@@ -244,7 +263,7 @@ def test_disk_fast_path_matches_the_evaluated_footprint(size, scale_with_height)
     h, d, _, r = wavy(81)
     p = extract_profiles(h, d)
     kw = dict(size=size, scale_with_height=scale_with_height, color=(0.3, 0.6, 0.9))
-    fast = render(p, "pencil", **kw)
+    fast = render(p, "pencil", antialias=False, **kw)
     slow = render(p, "pencil", footprint=lambda u, v: (u * u + v * v) <= 0.25, **kw)
     assert fast[..., 3].max() > 0
     assert np.array_equal(fast, slow)
@@ -277,9 +296,11 @@ def test_color_jitter_changes_colour_but_not_alpha():
     assert jit.min() >= 0 and jit.max() <= 1
     assert np.all(jit[..., :3] <= jit[..., 3:4] + 1e-6)             # still premultiplied
     # Coherent: neighbouring pixels of a line have close colours.
+    # (straight colours: anti-aliased ink edges have partial alpha)
     a = render(p, "ink", size=3.0, color=base, anchor=anchor, noise_scale=6.0, color_jitter=1.0)
-    m = (a[..., 3] > 0)[:, :-1] & (a[..., 3] > 0)[:, 1:]
-    assert np.median(np.abs(a[:, :-1, :3] - a[:, 1:, :3]).max(axis=2)[m]) < 0.05
+    m = (a[..., 3] > 0.05)[:, :-1] & (a[..., 3] > 0.05)[:, 1:]
+    sc = a[..., :3] / np.maximum(a[..., 3:4], 1e-6)
+    assert np.median(np.abs(sc[:, :-1] - sc[:, 1:]).max(axis=2)[m]) < 0.05
     # A black line gets lighter, never darker; deterministic given the seed.
     b = render(p, "ink", size=3.0, anchor=anchor, color_jitter=1.0)
     assert b[..., :3].max() > 0.1 and np.array_equal(b[..., 3], render(p, "ink", size=3.0)[..., 3])

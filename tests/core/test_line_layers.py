@@ -95,8 +95,9 @@ def test_ridge_layer_from_a_lazy_descriptor_and_valleys_elsewhere():
 def test_pencil_threshold_and_height_scale():
     normal, depth, _, _ = sphere_frame()
     inp = FrameInputs(normal=normal, depth=depth)
+    # (strong=0: no hysteresis, so the faint line is drawn, faintly)
     weak = render_layer(LayerSpec(kind="contour", mode="pencil", height_scale=10.0,
-                                  threshold=0.0, size=2.0), inp)
+                                  threshold=0.0, strong=0.0, size=2.0), inp)
     strong = render_layer(LayerSpec(kind="contour", mode="pencil", height_scale=0.01,
                                     threshold=0.0, size=2.0), inp)
     assert 0 < weak[..., 3].max() < 0.5 < strong[..., 3].max()
