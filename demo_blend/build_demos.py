@@ -1,6 +1,6 @@
 """Deterministic builders of the demo scenes (no downloaded assets).
 
-Four scenes, each built by ``build_<name>(scene)`` into an empty scene:
+Five scenes, each built by ``build_<name>(scene)`` into an empty scene:
 
 * ``relief``     an engraved stone tablet: a 401 x 301 height-field grid whose
                  vertices carry engraved letters, a border, rosettes, pits and
@@ -11,6 +11,12 @@ Four scenes, each built by ``build_<name>(scene)`` into an empty scene:
                  frames 1-24 (linear keyframes, seamless loop).
 * ``deforming``  a fluted column that bends and twists over frames 1-48
                  (keyframed shape keys).
+* ``scan``       a scan-like rock: a closed, smooth-shaded triangle mesh of
+                 55 488 faces (a cube-sphere deformed by a few low-frequency
+                 lobes, with five octaves of fine Perlin displacement, like a
+                 3D scan's bumpy surface), no ground (the silhouette meets a
+                 background of infinite depth), 960x720, turning 4 degrees per
+                 frame over frames 1-8 (issue 13: line quality on real scans).
 
 Command line (from the repository root, with a bpy-module Python)::
 
@@ -545,12 +551,157 @@ def build_deforming(scene):
 
 
 # --------------------------------------------------------------------------
+# scan: a scan-like rock with fine fractal displacement
+
+SCAN_CELLS = 68            # cube-sphere cells per cube-face side: 6 * 68^2 * 2 = 55 488 triangles
+SCAN_FRAMES = 8
+SCAN_DEGREES_PER_FRAME = 4.0
+SCAN_RES = (960, 720)
+#: Low-frequency lobes of the base shape: (direction, amplitude, width).
+SCAN_LOBES = (
+    ((0.1, 0.0, 1.0), 0.30, 0.12),     # a domed top
+    ((0.9, -0.4, 0.35), 0.30, 0.10),   # shoulders
+    ((-0.8, -0.45, 0.1), 0.26, 0.12),
+    ((0.0, -1.0, -0.25), -0.16, 0.06), # a hollow facing the camera
+    ((-0.3, 0.9, 0.5), 0.22, 0.10),
+    ((0.55, 0.3, -0.9), -0.14, 0.10),
+    ((0.3, -0.7, 0.75), 0.12, 0.05),   # a brow
+)
+#: Medium-scale irregularity of the shape (octaves of 3D Perlin noise, see
+#: :func:`fractal_noise`) and the fine displacement, relative to the radius.
+SCAN_SHAPE_NOISE = dict(octaves=2, frequency=0.9, amplitude=0.16, lacunarity=2.1, gain=0.45)
+SCAN_NOISE = dict(octaves=5, frequency=3.5, amplitude=0.026, lacunarity=2.0, gain=0.55)
+
+
+def cube_sphere(n):
+    """(unit vertices (V, 3) float64, triangles (F, 3) int) of a cube whose six
+    faces are n x n grids, projected on the sphere with the equal-angle map
+    (cells of about equal size). Seams are welded (vertices are keyed on the
+    cube's integer lattice), so the mesh is closed; triangles face outward."""
+    k = np.arange(n + 1) - n / 2.0                       # lattice coordinates
+    a, b = np.meshgrid(k, k, indexing="ij")
+    h = np.full_like(a, n / 2.0)
+    faces_pts = []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            comp = [None, None, None]
+            comp[axis] = sign * h
+            others = [i for i in range(3) if i != axis]
+            comp[others[0]], comp[others[1]] = a, b
+            faces_pts.append(np.stack(comp, -1))         # (n+1, n+1, 3)
+    lattice = np.stack(faces_pts)                         # (6, n+1, n+1, 3)
+    keys = np.round(2 * lattice).astype(np.int64).reshape(-1, 3)
+    uniq, inv = np.unique(keys, axis=0, return_inverse=True)
+    idx = inv.reshape(6, n + 1, n + 1)
+    # equal-angle projection: cube coordinate u in [-1, 1] -> tan(u pi / 4)
+    cube = uniq / float(n)                                 # in [-1, 1]
+    v = np.tan(cube * (np.pi / 4.0))
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    i00 = idx[:, :-1, :-1].reshape(-1)
+    i10 = idx[:, 1:, :-1].reshape(-1)
+    i11 = idx[:, 1:, 1:].reshape(-1)
+    i01 = idx[:, :-1, 1:].reshape(-1)
+    return v, (i00, i10, i11, i01)
+
+
+def _perlin3(p, perm, grads):
+    """Perlin gradient noise at points p (N, 3), about in [-1, 1]."""
+    pi = np.floor(p).astype(np.int64)
+    f = p - pi
+    u = f * f * f * (f * (f * 6.0 - 15.0) + 10.0)        # quintic fade
+    out = 0.0
+    for dx in (0, 1):
+        for dy in (0, 1):
+            for dz in (0, 1):
+                h = perm[(perm[(perm[(pi[:, 0] + dx) & 255] + pi[:, 1] + dy) & 255]
+                          + pi[:, 2] + dz) & 255]
+                g = grads[h & 15]
+                d = f - np.array([dx, dy, dz], np.float64)
+                dot = (g * d).sum(1)
+                wx = u[:, 0] if dx else 1.0 - u[:, 0]
+                wy = u[:, 1] if dy else 1.0 - u[:, 1]
+                wz = u[:, 2] if dz else 1.0 - u[:, 2]
+                out = out + wx * wy * wz * dot
+    return out
+
+
+def fractal_noise(p, rng, octaves, frequency, amplitude, lacunarity, gain):
+    """Sum of ``octaves`` of Perlin noise at points p (N, 3): octave i has
+    frequency frequency * lacunarity^i and amplitude amplitude * gain^i, each
+    its own permutation and offset (from ``rng``)."""
+    grads = np.array([[1, 1, 0], [-1, 1, 0], [1, -1, 0], [-1, -1, 0], [1, 0, 1], [-1, 0, 1],
+                      [1, 0, -1], [-1, 0, -1], [0, 1, 1], [0, -1, 1], [0, 1, -1], [0, -1, -1],
+                      [1, 1, 0], [-1, 1, 0], [0, -1, 1], [0, -1, -1]], np.float64)
+    out = np.zeros(len(p))
+    for i in range(octaves):
+        perm = rng.permutation(256)
+        offset = rng.uniform(0.0, 256.0, 3)
+        out += amplitude * gain ** i * _perlin3(p * (frequency * lacunarity ** i) + offset,
+                                                perm, grads)
+    return out
+
+
+def scan_arrays(n=SCAN_CELLS, seed=SEED):
+    """(vertices (V, 3) float64, triangles (F, 3) int32) of the scan-like rock."""
+    rng = np.random.default_rng(seed)
+    d, (i00, i10, i11, i01) = cube_sphere(n)
+    # base shape: an ellipsoid with lobes (smooth bumps and hollows)
+    r = np.ones(len(d))
+    for c, amp, width in SCAN_LOBES:
+        c = np.asarray(c, np.float64) / np.linalg.norm(c)
+        r += amp * np.exp(-(1.0 - d @ c) / width)
+    r *= 1.0 + fractal_noise(d, rng, **SCAN_SHAPE_NOISE)
+    base = d * r[:, None] * np.array([1.0, 0.82, 1.1])
+    # fine fractal displacement along the direction from the centre
+    bumps = fractal_noise(base, rng, **SCAN_NOISE)
+    verts = base * (1.0 + bumps)[:, None]
+    # each quad split along a random diagonal (a scan's triangulation is irregular)
+    flip = rng.random(len(i00)) < 0.5
+    t1 = np.where(flip[:, None], np.stack([i00, i10, i11], 1), np.stack([i00, i10, i01], 1))
+    t2 = np.where(flip[:, None], np.stack([i00, i11, i01], 1), np.stack([i10, i11, i01], 1))
+    tris = np.concatenate([t1, t2])
+    # outward winding: the normal points away from the centre
+    a, b, c = verts[tris[:, 0]], verts[tris[:, 1]], verts[tris[:, 2]]
+    inward = (np.cross(b - a, c - a) * (a + b + c)).sum(1) < 0
+    tris[inward] = tris[inward][:, ::-1]
+    return verts, tris.astype(np.int32)
+
+
+def build_scan(scene):
+    """A scan-like rock (55 488 smooth-shaded triangles, fine bumpy detail) on an
+    infinite-depth background, turning 4 degrees per frame over frames 1-8.
+    Returns the rock."""
+    verts, tris = scan_arrays()
+    me = mesh_from_arrays("ScanRock", verts, tris.ravel(), np.full(len(tris), 3, np.int32))
+    set_smooth(me, True)
+    mat = principled_material("ScanClay", (0.45, 0.42, 0.38), roughness=0.7)
+    rock = add_object(scene, "ScanRock", me, mat, pass_index=1)
+    rock["expressive_demo"] = "scan"
+
+    rock.rotation_euler = (0.0, 0.0, 0.0)
+    rock.keyframe_insert("rotation_euler", index=2, frame=1)
+    rock.rotation_euler = (0.0, 0.0, math.radians(SCAN_DEGREES_PER_FRAME * SCAN_FRAMES))
+    rock.keyframe_insert("rotation_euler", index=2, frame=1 + SCAN_FRAMES)
+    rock.rotation_euler = (0.0, 0.0, 0.0)
+    compat.set_keyframe_interpolation(rock, 'LINEAR')
+
+    add_camera(scene, (0.0, -5.6, 1.1), (0.0, 0.0, 0.05), lens=50.0)
+    add_sun(scene, (0.85, 0.3, -0.45), strength=2.5, angle_deg=3.0, name="Sun")
+    add_area(scene, (-3.5, -3.0, 1.5), (0, 0, 0), power=120.0, size=3.0, name="Fill")
+    add_world(scene, (0.36, 0.38, 0.42), strength=0.5)
+    setup_render(scene, 1, SCAN_FRAMES)
+    scene.render.resolution_x, scene.render.resolution_y = SCAN_RES
+    return rock
+
+
+# --------------------------------------------------------------------------
 
 BUILDERS = {
     "relief": build_relief,
     "wavy": build_wavy,
     "turntable": build_turntable,
     "deforming": build_deforming,
+    "scan": build_scan,
 }
 
 

@@ -275,3 +275,67 @@ def test_tiny_cycles_render(tmp_path):
     px = np.array(img.pixels[:], dtype=np.float32).reshape(24, 32, 4)
     assert np.isfinite(px).all()
     assert px[..., :3].std() > 0.02
+
+
+# --------------------------------------------------------------------------
+# scan: a scan-like rock (issue 13)
+
+def test_scan_is_a_dense_closed_smooth_mesh_with_fine_bumps(monkeypatch):
+    scene, rock = build("scan")
+    me = rock.data
+    assert len(me.polygons) >= 50000
+    assert all(len(p.vertices) == 3 for p in me.polygons)       # a triangle mesh, like a scan
+    flags = np.empty(len(me.polygons), bool)
+    me.polygons.foreach_get("use_smooth", flags)
+    assert flags.all()
+    import bmesh
+    bm = bmesh.new()
+    bm.from_mesh(me)
+    try:
+        assert all(e.is_manifold and e.is_contiguous for e in bm.edges)   # closed, consistent
+    finally:
+        bm.free()
+    # No ground: the rock is the only mesh, so its silhouette meets the background.
+    assert [o.name for o in scene.objects if o.type == 'MESH'] == [rock.name]
+    assert (scene.render.resolution_x, scene.render.resolution_y) == bd.SCAN_RES
+    # Fine displacement, small against the shape: the same build without it
+    # differs by a bumpy field of about 1-3 % of the radius.
+    verts = coords(me).astype(np.float64)
+    monkeypatch.setitem(bd.SCAN_NOISE, "amplitude", 0.0)
+    smooth, _ = bd.scan_arrays()
+    rel = np.linalg.norm(verts - smooth, axis=1) / np.linalg.norm(smooth, axis=1)
+    assert 0.005 < rel.mean() < 0.05 and rel.max() < 0.12
+    extent = np.ptp(verts, axis=0)
+    assert extent.min() > 1.2 and extent.max() / extent.min() < 2.0     # a blob, not a slab
+
+
+def test_scan_build_is_deterministic_and_turns():
+    scene, rock = build("scan")
+    first = scene_hashes(scene)
+    assert scene.frame_start == 1 and scene.frame_end == bd.SCAN_FRAMES
+    fcurves = compat.action_fcurves(rock)
+    assert fcurves and all(k.interpolation == 'LINEAR' for fc in fcurves for k in fc.keyframe_points)
+    headings = []
+    for f in (1, 2, 5):
+        scene.frame_set(f)
+        x = rock.matrix_world.to_3x3().col[0]
+        headings.append(math.degrees(math.atan2(x.y, x.x)))
+    assert headings[1] - headings[0] == pytest.approx(bd.SCAN_DEGREES_PER_FRAME, abs=1e-3)
+    assert headings[2] - headings[0] == pytest.approx(4 * bd.SCAN_DEGREES_PER_FRAME, abs=1e-3)
+    second = scene_hashes(build("scan")[0])
+    assert first == second
+
+
+def test_scan_renders_tiny(tmp_path):
+    """A 96x72, 2-sample Cycles render of the scan: the rock fills the middle,
+    the background stays around it (infinite depth in the passes)."""
+    from expressive_addon.blender import passes
+    scene, rock = build("scan")
+    p = passes.render_passes(scene, 1, engine='CYCLES', samples=2, resolution=(96, 72),
+                             resolution_percentage=100)
+    assert p.shape == (72, 96)
+    assert 0.2 < p.coverage.mean() < 0.8
+    assert p.coverage[36, 48] and not p.coverage[0, 0] and not p.coverage[-1, -1]
+    assert not np.isfinite(p.depth[~p.coverage]).any() or (p.depth[~p.coverage] > 1e9).all()
+    lum = p.beauty[..., :3].mean(axis=2)
+    assert np.isfinite(lum).all() and lum[p.coverage].std() > 0.01
