@@ -256,7 +256,8 @@ def profiles_of(spec, inp):
     with the pixels of specks made invalid (:func:`lines.hysteresis`: a
     line is drawn where it stays above ``threshold * height_scale``, reaches
     ``max(strong, threshold) * height_scale`` somewhere and is at least
-    ``min_length`` px long)."""
+    ``min_length`` px long) and the skeleton positions agreed between
+    neighbouring pixels (:func:`lines.smooth_skeleton`)."""
     h, theta = _feature(spec, inp)
     gamma = lines.singularity(theta, depth=None if inp.video else inp.depth, video=inp.video)
     p = lines.extract_profiles(h, theta, gamma, samples=int(spec.samples))
@@ -270,7 +271,7 @@ def profiles_of(spec, inp):
             a[drop] = 0
         p.direction[drop] = 0
         p.valid = keep
-    return p
+    return lines.smooth_skeleton(p)
 
 
 def render_layer(spec, inp, *, footprint_image=None):

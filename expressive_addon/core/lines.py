@@ -65,6 +65,7 @@ __all__ = [
     "extract_profiles",
     "skeleton_points",
     "hysteresis",
+    "smooth_skeleton",
 ]
 
 KINDS = ("contour", "surface_edge", "luminance_edge", "ridge", "valley", "inflection")
@@ -111,8 +112,10 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
     kind : one of :data:`KINDS`
         'contour'        h = |g_d|, theta = g_d/|g_d|, g_d = Sobel of depth
                          (needs ``depth``). Background is replaced by a far
-                         plane ``max + (max - min) + 1`` of the finite depths
-                         so that silhouettes against it are strong edges.
+                         plane ``2 max + 1`` of the finite depths (a jump
+                         of at least the object's own depth: a silhouette
+                         against infinity is the strongest contour, however
+                         small the object's depth range).
         'surface_edge'   g_n = (-nx/nz, -ny/nz) with nz >= eps (``normal``
                          (H, W, 3) camera space; ``depth`` optional, marks
                          background).
@@ -163,7 +166,7 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
         valid = np.isfinite(d) & (d > 0)
         if valid.any():
             lo, hi = float(d[valid].min()), float(d[valid].max())
-            far = hi + (hi - lo) + 1.0
+            far = 2.0 * hi + 1.0
         else:
             far = 1.0
         d = np.where(valid, d, far).astype(_F32)
@@ -647,6 +650,62 @@ def hysteresis(profiles: Profiles, low, high, *, min_length=0.0, band=1.0):
     at_skel = lab[ri, ci]
     own = np.where(at_skel > 0, at_skel, lab)
     return valid & good[own] & (h > _F32(low))
+
+
+def smooth_skeleton(profiles: Profiles, *, radius=1, sigma=1.0, band=1.5, parallel=0.85,
+                    gap=1.0):
+    """Sub-pixel skeleton positions agreed between neighbouring pixels.
+
+    Passes are point-sampled (one depth per pixel), so the skeleton a pixel
+    finds follows the pixel staircase of the silhouette by up to half a
+    pixel. Each pixel near a line (``|offset| <= band``) has a skeleton
+    point; its neighbours within ``radius`` px that see the same line (a
+    valid profile within ``band``, a direction within ``arccos(parallel)``
+    of its own, and a skeleton line within ``gap`` px of its own) each give
+    another estimate of where that line crosses the pixel's profile: their
+    skeleton point projected on the pixel's direction. The new offset is
+    the mean of these estimates, weighted by ``exp(-t^2 / (2 sigma^2))``
+    with t the neighbour's distance along the line (the pixel itself has
+    weight 1). A straight line's estimates agree, so it is unchanged; on a
+    circle of radius rho the projection moves the skeleton by about
+    ``sigma^2 / (2 rho)`` px inward. Returns new Profiles (only ``offset``
+    differs).
+    """
+    H, W = profiles.offset.shape
+    off = np.asarray(profiles.offset, _F32)
+    tx = np.asarray(profiles.direction[..., 0], _F32)
+    ty = np.asarray(profiles.direction[..., 1], _F32)
+    v = np.asarray(profiles.valid, bool) & (np.abs(off) <= band)
+    if radius < 1 or not v.any():
+        return profiles
+    rows, cols = np.mgrid[0:H, 0:W].astype(_F32)
+    sc = cols + off * tx
+    sr = rows - off * ty
+    num = np.where(v, off, 0).astype(_F32)
+    den = v.astype(_F32)
+    R = int(radius)
+
+    def pad(a):
+        return np.pad(a, R)
+    scp, srp, vp, txp, typ = pad(sc), pad(sr), pad(v), pad(tx), pad(ty)
+    inv2s2 = _F32(1.0 / (2.0 * sigma * sigma))
+    for dr in range(-R, R + 1):
+        for dc in range(-R, R + 1):
+            if dr == 0 and dc == 0:
+                continue
+            sl = (slice(R + dr, R + dr + H), slice(R + dc, R + dc + W))
+            ex = scp[sl] - cols                       # neighbour's skeleton point - pixel
+            ey = rows - srp[sl]                       # (x right, y up)
+            proj = ex * tx + ey * ty
+            tan = ey * tx - ex * ty
+            ok = v & vp[sl] & (np.abs(tx * txp[sl] + ty * typ[sl]) >= parallel)
+            ok &= np.abs(proj - off) <= gap
+            w = np.where(ok, np.exp(-tan * tan * inv2s2), 0).astype(_F32)
+            num += w * proj
+            den += w
+    new = np.where(v, num / np.maximum(den, _F32(1e-6)), off).astype(_F32)
+    return Profiles(offset=new, height=profiles.height, curvature=profiles.curvature,
+                    step=profiles.step, direction=profiles.direction, valid=profiles.valid)
 
 
 def skeleton_points(profiles: Profiles):
