@@ -673,37 +673,47 @@ def smooth_skeleton(profiles: Profiles, *, radius=1, sigma=1.0, band=1.5, parall
     """
     H, W = profiles.offset.shape
     off = np.asarray(profiles.offset, _F32)
-    tx = np.asarray(profiles.direction[..., 0], _F32)
-    ty = np.asarray(profiles.direction[..., 1], _F32)
     v = np.asarray(profiles.valid, bool) & (np.abs(off) <= band)
-    if radius < 1 or not v.any():
+    idx = np.flatnonzero(v)
+    if radius < 1 or idx.size == 0:
         return profiles
-    rows, cols = np.mgrid[0:H, 0:W].astype(_F32)
-    sc = cols + off * tx
-    sr = rows - off * ty
-    num = np.where(v, off, 0).astype(_F32)
-    den = v.astype(_F32)
-    R = int(radius)
-
-    def pad(a):
-        return np.pad(a, R)
-    scp, srp, vp, txp, typ = pad(sc), pad(sr), pad(v), pad(tx), pad(ty)
+    # sparse: only the pixels near a line are visited
+    o = off.reshape(-1)[idx]
+    tx = np.asarray(profiles.direction[..., 0], _F32).reshape(-1)[idx]
+    ty = np.asarray(profiles.direction[..., 1], _F32).reshape(-1)[idx]
+    rows = (idx // W).astype(np.intp)
+    cols = (idx % W).astype(np.intp)
+    sc = cols + o * tx                                # skeleton point (col, row)
+    sr = rows - o * ty
+    slot = np.full(H * W, -1, np.intp)                # pixel -> position in idx
+    slot[idx] = np.arange(idx.size)
+    num = o.copy()
+    den = np.ones_like(o)
     inv2s2 = _F32(1.0 / (2.0 * sigma * sigma))
+    R = int(radius)
     for dr in range(-R, R + 1):
         for dc in range(-R, R + 1):
             if dr == 0 and dc == 0:
                 continue
-            sl = (slice(R + dr, R + dr + H), slice(R + dc, R + dc + W))
-            ex = scp[sl] - cols                       # neighbour's skeleton point - pixel
-            ey = rows - srp[sl]                       # (x right, y up)
-            proj = ex * tx + ey * ty
-            tan = ey * tx - ex * ty
-            ok = v & vp[sl] & (np.abs(tx * txp[sl] + ty * typ[sl]) >= parallel)
-            ok &= np.abs(proj - off) <= gap
+            rr, cc = rows + dr, cols + dc
+            inside = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
+            j = np.full(idx.size, -1, np.intp)
+            j[inside] = slot[rr[inside] * W + cc[inside]]
+            m = np.flatnonzero(j >= 0)
+            if m.size == 0:
+                continue
+            jm = j[m]
+            ex = sc[jm] - cols[m]                     # neighbour's skeleton point - pixel
+            ey = rows[m] - sr[jm]                     # (x right, y up)
+            txm, tym = tx[m], ty[m]
+            proj = ex * txm + ey * tym
+            tan = ey * txm - ex * tym
+            ok = (np.abs(txm * tx[jm] + tym * ty[jm]) >= parallel) & (np.abs(proj - o[m]) <= gap)
             w = np.where(ok, np.exp(-tan * tan * inv2s2), 0).astype(_F32)
-            num += w * proj
-            den += w
-    new = np.where(v, num / np.maximum(den, _F32(1e-6)), off).astype(_F32)
+            num[m] += w * proj
+            den[m] += w
+    new = off.copy()
+    new.reshape(-1)[idx] = num / den
     return Profiles(offset=new, height=profiles.height, curvature=profiles.curvature,
                     step=profiles.step, direction=profiles.direction, valid=profiles.valid)
 
