@@ -12,9 +12,9 @@ _registered = []
 
 def _modules():
     from .ui import properties, operators, line_operators, preset_ui, panels
-    from .blender import render_hooks, frame_refresh, shape_picking
+    from .blender import render_hooks, frame_refresh, shape_picking, viewport
     return (properties, operators, line_operators, preset_ui, panels, render_hooks,
-            frame_refresh, shape_picking)
+            frame_refresh, shape_picking, viewport)
 
 
 def _unregister_at_exit():

@@ -87,6 +87,10 @@ IMAGE_NAMES = {
 }
 
 
+#: Custom property on the descriptor images: who wrote them ('camera' or 'viewport').
+SOURCE_KEY = "expressive_source"
+
+
 def store_images(desc):
     """Fill the float, non-colour images of the descriptor and its coloured view.
 
@@ -103,6 +107,8 @@ def store_images(desc):
            for key, arr in planes.items()}
     view = descriptor.visualise(desc)
     out["view"] = images.set_image(IMAGE_NAMES["view"], view, float_buffer=False, non_color=False)
+    for img in out.values():
+        img[SOURCE_KEY] = "camera"      # the viewport's own writes say 'viewport' (viewport.py)
     missing = node_builder.bind_images()
     materials.refresh_notes(missing)
     return out

@@ -58,7 +58,7 @@ import numpy as np
 
 from . import compat, passes
 
-__all__ = ["raster_passes", "RasterError", "MESH_LIKE_TYPES", "ENGINE"]
+__all__ = ["raster_passes", "raster_view", "collect", "RasterError", "MESH_LIKE_TYPES", "ENGINE"]
 
 #: ``Passes.engine`` of a raster.
 ENGINE = "RASTER"
@@ -169,17 +169,54 @@ def raster_passes(scene, depsgraph=None, *, resolution_percentage=None, engine=N
     cam = passes._camera_info(sc_eval, resolution_percentage=resolution_percentage)
     _ensure_gpu(depsgraph)
 
+    return _raster(depsgraph, cam, engine, _border_mask(sc_eval.render, cam),
+                   int(sc_eval.frame_current), render_visibility=True)
+
+
+def raster_view(depsgraph, cam, *, engine=None, items=None):
+    """Rasterise the evaluated meshes of ``depsgraph`` as seen by ``cam``, any view.
+
+    ``cam``: a :class:`passes.CameraInfo` with explicit matrices and size, e.g.
+    a 3D view's (see :mod:`.viewport`); its whole ``full_size`` is drawn.
+    Visibility is the viewport's: objects hidden for render are drawn, those
+    the depsgraph does not show are not. engine: whose shading normals
+    ('EEVEE', the default, or 'CYCLES'). items: what :func:`collect` gave for
+    this depsgraph and camera, to draw without reading the meshes again.
+
+    Returns :class:`passes.Passes` as :func:`raster_passes`. Raises
+    :class:`RasterError` when the ``gpu`` module cannot be used here.
+    """
+    engine = compat.normalise_engine(engine or compat.EEVEE)
+    if engine not in compat.SUPPORTED_ENGINES:
+        engine = compat.EEVEE
+    w, h = cam.full_size
+    if w < 1 or h < 1:
+        raise ValueError("the view has no pixels (%dx%d)" % (w, h))
+    _ensure_gpu(depsgraph)
+    return _raster(depsgraph, cam, engine, None, int(depsgraph.scene_eval.frame_current),
+                   render_visibility=False, items=items)
+
+
+def collect(depsgraph, cam, engine=None, *, render_visibility=False):
+    """``(items, warnings)``: the meshes :func:`raster_view` would draw (read once)."""
+    return _collect(depsgraph, cam, compat.normalise_engine(engine or compat.EEVEE),
+                    render_visibility=render_visibility)
+
+
+def _raster(depsgraph, cam, engine, mask, frame, *, render_visibility, items=None):
     _x0, _y0, w, h = cam.region
     import gpu
     limit = gpu.capabilities.max_texture_size_get()
     if max(w, h) > limit:
         raise RasterError("frame %dx%d exceeds the GPU's largest texture (%d)" % (w, h, limit))
 
-    items, warnings = _collect(depsgraph, cam, engine)
+    if items is None:
+        items, warnings = _collect(depsgraph, cam, engine, render_visibility=render_visibility)
+    else:
+        items, warnings = items[0], list(items[1])
     nd, ids = _draw(items, cam)
 
     coverage = ids[..., 2] > 0.5
-    mask = _border_mask(sc_eval.render, cam)
     if mask is not None:
         coverage &= mask
     normal = np.where(coverage[..., None], nd[..., :3], np.float32(0.0)).astype(np.float32)
@@ -187,7 +224,6 @@ def raster_passes(scene, depsgraph=None, *, resolution_percentage=None, engine=N
     object_index = np.where(coverage, np.rint(ids[..., 0]), 0).astype(np.int32)
     slots = np.unique(np.rint(ids[..., 1][coverage]).astype(np.int64))
     names = sorted({items[s - 1][0] for s in slots if 1 <= s <= len(items)})
-    frame = int(sc_eval.frame_current)
     if not coverage.any():
         warnings.append("frame %d is all background: no object is in view of the camera" % frame)
     return passes.Passes(normal=normal, depth=depth, coverage=coverage,
@@ -323,7 +359,7 @@ def _hidden_for_render(inst):
     return src.hide_render or not getattr(src, "visible_camera", True)
 
 
-def _collect(depsgraph, cam, engine):
+def _collect(depsgraph, cam, engine, *, render_visibility=True):
     """``(items, warnings)``: what to draw, one item per visible object instance.
 
     An item is ``(name, pass_index, model_view (4x4 float64, object to
@@ -340,7 +376,7 @@ def _collect(depsgraph, cam, engine):
             if ob.type in _NOT_DRAWN:
                 skipped.add("%s (%s)" % (ob.name, ob.type.lower()))
             continue
-        if _hidden_for_render(inst):
+        if render_visibility and _hidden_for_render(inst):
             continue
         data = getattr(ob, "data", None)
         key = (ob.original.as_pointer(), data.as_pointer() if data is not None else 0, ob.type)

@@ -275,6 +275,8 @@ class EXPRESSIVE_OT_render_key(bpy.types.Operator):
                 and EXPRESSIVE_OT_render_lines.poll(context))
 
     def invoke(self, context, event):
+        from ..blender import viewport
+        viewport.release(context.scene)  # the render reads the camera descriptor, not the view's
         if not self._active(context):
             return {'PASS_THROUGH'}     # Blender's F12 / Ctrl+F12 keymap item runs
         return bpy.ops.expressive.render_lines(

@@ -96,6 +96,11 @@ class EXPRESSIVE_PT_descriptor(_RenderPanel, bpy.types.Panel):
         elif st.importance_mode == 'IMAGE':
             layout.prop(st, "importance_image")
         layout.operator("expressive.compute_descriptor", icon='SHADING_RENDERED')
+        from ..blender import viewport
+        layout.prop(st, "viewport_descriptor")
+        if st.viewport_descriptor:
+            layout.prop(st, "viewport_triangle_budget")
+        layout.label(text=viewport.status_line(context.scene), icon='VIEW3D')
         layout.prop(st, "refresh_descriptor")
         layout.prop(st, "descriptor_on_render")
         if st.descriptor_on_render:

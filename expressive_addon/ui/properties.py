@@ -10,6 +10,11 @@ def _refresh_descriptor_update(self, context):
     frame_refresh.on_toggle(self, context)
 
 
+def _viewport_descriptor_update(self, context):
+    from ..blender import viewport
+    viewport.on_toggle(self, context)
+
+
 def _enabled_update(self, context):
     """The master toggle turns on the per-frame stages the scene uses, or all of them off."""
     from ..blender import materials
@@ -286,6 +291,24 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
                     "it (their frames run off the main thread)",
         default=False,
         update=_refresh_descriptor_update,
+    )
+    viewport_descriptor: BoolProperty(
+        name="Live Viewport Descriptor",
+        description="In a 3D view with Material Preview or Rendered shading, compute the "
+                    "descriptor of that view (its matrices, its size) so the screen-space "
+                    "styles line up with what it shows; refreshed when the view, the scene or "
+                    "the frame changes, throttled. Renders get the camera descriptor back. "
+                    "Off: the viewport shows the camera descriptor, aligned only in camera view "
+                    "at render size",
+        default=True,
+        update=_viewport_descriptor_update,
+    )
+    viewport_triangle_budget: IntProperty(
+        name="Viewport Triangle Budget",
+        description="Live viewport descriptor: above this many triangles in view the refresh "
+                    "is paused (the panel says so) so the interface never freezes; 0 means no "
+                    "limit",
+        default=500_000, min=0, soft_max=5_000_000,
     )
     export_descriptor: BoolProperty(
         name="Descriptor AOVs",
