@@ -22,6 +22,14 @@ For every demo scene it writes, into ``--out``:
   turntable and the deforming mesh, ridges of the wavy field (fig. 7.2);
 * ``turntable_lines.gif`` / ``.mp4``  the turntable with its lines, every
   other frame (frames in ``turntable_lines/``);
+* scan (a scan-like rock, issue 13), at its own 960x720 unless ``--percentage``
+  is given: ``scan_freestyle.png``, Freestyle's lines of the same frame
+  (default line set, rendered as the Freestyle pass of one Cycles render)
+  over white; for every shipped preset, ``scan_preset_<preset>.png``, the
+  frame as ``python -m expressive_addon render scan.blend --preset NAME``
+  renders it (style and lines), and ``scan_lines_<preset>.png``, that
+  preset's line layers alone over white, from the passes of the Freestyle
+  render (what ``benchmarks/line_quality.py`` measures);
 * ``passes/<scene>.<frame>.exr``  the float passes and descriptor AOVs (multilayer EXR);
 * ``index.html``  a contact sheet of all images.
 
@@ -48,7 +56,13 @@ from expressive_addon.core import aov, descriptor, visualise  # noqa: E402
 from expressive_addon.core.line_layers import LayerSpec  # noqa: E402
 
 #: (scene, frames) shown in the gallery.
-GALLERY = [("relief", [1]), ("wavy", [1]), ("turntable", [1, 7]), ("deforming", [13])]
+GALLERY = [("relief", [1]), ("wavy", [1]), ("turntable", [1, 7]), ("deforming", [13]),
+           ("scan", [1])]
+
+#: Resolution percentage per scene when ``--percentage`` is not given (the
+#: scan is measured at its own 960x720, issue 13).
+DEFAULT_PERCENTAGE = 75
+SCENE_PERCENTAGE = {"scan": 100}
 
 
 #: Descriptor settings of the gallery (pixel units: the automatic level of detail).
@@ -251,10 +265,188 @@ def render_scene(name, frames, out_dir, blend_dir, percentage, samples, engine, 
                                             descriptor.visualise(desc, scale=_view_scale(desc))))
         written.append(p.save(exr.frame_path(os.path.join(out_dir, "passes"), frame, name),
                               aov.descriptor_layers(desc), {"descriptor": DESCRIPTOR}))
+        if name == "scan" and frame == frames[0]:
+            written += render_scan_extras(scene, frame, out_dir,
+                                          os.path.join(blend_dir, name + ".blend"), percentage,
+                                          samples, log)
+            bpy.ops.wm.open_mainfile(filepath=os.path.join(blend_dir, name + ".blend"))
+            scene = bpy.context.scene
         for w in p.warnings:
             log("  warning: " + w)
         log("  %s frame %d: %dx%d, %.1f s" % (name, frame, p.shape[1], p.shape[0], time.time() - t0))
     return written
+
+
+# --------------------------------------------------------------------------
+# scan: Freestyle beside every shipped preset (issue 13)
+
+
+def ensure_line_styles(view_layer):
+    """Give every Freestyle line set a line style (a factory scene's default
+    line set has none, and Freestyle then draws nothing); add the default line
+    set if there is none."""
+    import bpy as _bpy
+    fs = view_layer.freestyle_settings
+    if not len(fs.linesets):
+        fs.linesets.new("LineSet")
+    for ls in fs.linesets:
+        if ls.linestyle is None:
+            ls.linestyle = _bpy.data.linestyles.new("LineStyle")
+
+
+def render_with_freestyle(scene, frame, folder, *, resolution=None, percentage=None, samples=8,
+                          freestyle=True):
+    """Render ``frame`` of ``scene`` once with Cycles from a temporary copy into a
+    multilayer EXR in ``folder``: Combined, Normal, Depth, Cryptomatte, Vector
+    (motion blur off) and, with ``freestyle``, Freestyle's default line set as
+    its own render pass (``freestyle_settings.as_render_pass``).
+
+    Returns ``(passes, vector (H, W, 4), freestyle RGBA premultiplied (H, W, 4)
+    or None)``; the scene is left as it was."""
+    scene.frame_set(frame)
+    tmp = scene.copy()
+    tmp.name = "~expressive_freestyle"
+    try:
+        st = getattr(tmp, "expressive", None)
+        if st is not None:      # the copy's render must not run the after-frame stages
+            st.descriptor_on_render = False
+            st.lines_on_render = False
+        r = tmp.render
+        r.engine = compat.CYCLES
+        if resolution is not None:
+            r.resolution_x, r.resolution_y = int(resolution[0]), int(resolution[1])
+        if percentage is not None:
+            r.resolution_percentage = int(percentage)
+        r.use_motion_blur = False          # Cycles writes no Vector pass with motion blur
+        r.use_compositing = False
+        r.use_sequencer = False
+        r.use_file_extension = True
+        r.use_stamp = False
+        compat.set_multilayer_exr(r.image_settings)
+        tmp.cycles.samples = int(samples)
+        tmp.cycles.use_adaptive_sampling = False
+        tmp.cycles.use_denoising = False
+        tmp.cycles.device = 'CPU'
+        tmp.frame_current = frame
+        vl = tmp.view_layers[0]
+        for other in tmp.view_layers:
+            other.use = other == vl
+        vl.use_pass_combined = vl.use_pass_normal = vl.use_pass_z = True
+        vl.use_pass_vector = True
+        vl.use_pass_cryptomatte_object = True
+        vl.pass_cryptomatte_depth = 2
+        r.use_freestyle = bool(freestyle)
+        vl.use_freestyle = bool(freestyle)
+        if freestyle:
+            vl.freestyle_settings.as_render_pass = True
+            ensure_line_styles(vl)
+        r.filepath = os.path.join(str(folder), "freestyle_%04d.exr" % frame)
+        bpy.ops.render.render(write_still=True, scene=tmp.name, layer=vl.name)
+        channels, _ = exr.read_channels(r.filepath)
+        p = passes.from_render_file(r.filepath, tmp, frame)
+        key = vl.name + ".Vector."
+        if key + "X" not in channels:
+            raise RuntimeError("no Vector pass in the render (channels: %s)" % sorted(channels))
+        vector = np.stack([channels[key + c] for c in "XYZW"], axis=2)
+        fs = None
+        if freestyle:
+            names = [vl.name + ".Freestyle." + c for c in "RGBA"]
+            if names[3] not in channels:
+                raise RuntimeError("Freestyle was on but the render has no Freestyle pass "
+                                   "(channels: %s)" % sorted(channels))
+            fs = np.stack([channels.get(n, np.zeros_like(channels[names[3]])) for n in names],
+                          axis=2).astype(np.float32)
+    finally:
+        bpy.data.scenes.remove(tmp)
+    return p, vector, fs
+
+
+def over_white(rgba):
+    """Premultiplied RGBA over white paper (RGB)."""
+    a = np.clip(rgba[..., 3:4], 0, 1)
+    return np.clip(rgba[..., :3] + (1.0 - a), 0, 1)
+
+
+def preset_slug(name):
+    return "".join(c if c.isalnum() else "_" for c in name.lower()).strip("_")
+
+
+def preset_line_layers(scene, preset_path, inputs_of):
+    """The line layers of the preset at ``preset_path`` through the product's
+    code path: the preset applied to ``scene`` (its settings and line layers;
+    not its style, which only changes the beauty), ``LinesSettings.from_scene``
+    and ``lines_stage.draw`` on ``inputs_of(settings)``. Returns
+    ``(preset, settings, [(spec, RGBA premultiplied)])``; empty for a preset
+    without lines. The scene needs the add-on registered."""
+    from expressive_addon.blender import presets
+    preset = presets.load(preset_path)
+    presets.apply(scene, preset, [])
+    settings = lines_stage.LinesSettings.from_scene(scene)
+    if not settings.enabled:
+        return preset, settings, []
+    _comp, layers = lines_stage.draw(inputs_of(settings), settings)
+    return preset, settings, layers
+
+
+def render_scan_extras(scene, frame, out_dir, blend_path, percentage, samples, log):
+    """Freestyle's lines and every shipped preset on the scan (see the module doc)."""
+    import tempfile
+    import expressive_addon
+    from expressive_addon import cli
+    from expressive_addon.blender import presets
+    written = []
+    registered_here = not expressive_addon._registered
+    if registered_here:
+        expressive_addon.register()
+    tmp = tempfile.mkdtemp(prefix="expressive_scan_")
+    try:
+        t0 = time.time()
+        p, _vec, fs = render_with_freestyle(scene, frame, tmp, percentage=percentage,
+                                            samples=samples)
+        written.append(images.write_png(os.path.join(out_dir, "scan_freestyle.png"),
+                                        over_white(fs)))
+        log("  scan Freestyle: %.1f s, %dx%d" % (time.time() - t0, p.shape[1], p.shape[0]))
+        matrices = lines_stage.object_matrices(scene, p.object_names)
+        shipped = presets.shipped()
+        for name, path in sorted(shipped.items()):
+            t0 = time.time()
+            _pre, _settings, layers = preset_line_layers(
+                scene, path, lambda st: lines_stage.frame_inputs(p, st, matrices=matrices))
+            if layers:
+                paper = line_layers_compose([l for _, l in layers])
+                written.append(images.write_png(
+                    os.path.join(out_dir, "scan_lines_%s.png" % preset_slug(name)), paper))
+            log("  scan lines of %r: %.1f s" % (name, time.time() - t0))
+    finally:
+        if registered_here:
+            expressive_addon.unregister()
+        import shutil
+        shutil.rmtree(tmp, ignore_errors=True)
+    # The product's own command, one preset at a time (it opens the file itself).
+    for name in sorted(presets.shipped()):
+        t0 = time.time()
+        folder = os.path.join(out_dir, "scan_preset_frames", preset_slug(name))
+        argv = ["render", blend_path, "--frames", str(frame), "--output", folder, "--engine",
+                "CYCLES", "--samples", str(samples), "--resolution-percentage", str(percentage),
+                "--preset", name, "--overwrite"]
+        code = cli.main(argv)
+        src = os.path.join(folder, "frame_%04d.png" % frame)
+        if code != 0 or not os.path.isfile(src):
+            log("  warning: preset %r: the render command exited %d" % (name, code))
+            continue
+        dst = os.path.join(out_dir, "scan_preset_%s.png" % preset_slug(name))
+        os.replace(src, dst)
+        written.append(dst)
+        log("  scan preset %r (render command): %.1f s" % (name, time.time() - t0))
+    import shutil
+    shutil.rmtree(os.path.join(out_dir, "scan_preset_frames"), ignore_errors=True)
+    return written
+
+
+def line_layers_compose(layers):
+    """Premultiplied line layers, bottom to top, over white paper (RGB)."""
+    from expressive_addon.core import line_layers
+    return line_layers.compose(layers, "PAPER", paper_color=(1.0, 1.0, 1.0))[..., :3]
 
 
 def write_index(out_dir, files):
@@ -285,7 +477,9 @@ def main(argv=None):
     ap.add_argument("--out", default=os.path.join(ROOT, "out"))
     ap.add_argument("--blend-dir", default=build_demos.DEMO_DIR,
                     help="where the demo .blend files are built")
-    ap.add_argument("--percentage", type=int, default=75, help="resolution percentage (of 640x480)")
+    ap.add_argument("--percentage", type=int, default=None,
+                    help="resolution percentage (default %d %% of 640x480; the scan: 100 %% of "
+                         "960x720)" % DEFAULT_PERCENTAGE)
     ap.add_argument("--samples", type=int, default=16)
     ap.add_argument("--engine", default="CYCLES", choices=["CYCLES", "EEVEE"])
     ap.add_argument("--only", default="", help="comma-separated scene names")
@@ -311,12 +505,14 @@ def main(argv=None):
     written = []
     for i, (name, frames) in enumerate(todo):
         log("[%d/%d] %s" % (i + 1, len(todo), name))
-        written += render_scene(name, frames, args.out, args.blend_dir, args.percentage,
+        pct = args.percentage or SCENE_PERCENTAGE.get(name, DEFAULT_PERCENTAGE)
+        written += render_scene(name, frames, args.out, args.blend_dir, pct,
                                 args.samples, args.engine, log,
                                 tuple(e for e in args.style_engines.split(",") if e))
     if not args.no_animation and any(n == "turntable" for n, _ in todo):
         log("turntable animation with lines (%d frames)" % len(ANIMATION_FRAMES))
-        written += render_turntable_animation(args.out, args.blend_dir, args.percentage,
+        written += render_turntable_animation(args.out, args.blend_dir,
+                                              args.percentage or DEFAULT_PERCENTAGE,
                                               args.samples, args.engine, log)
     written.append(write_index(args.out, written))
     log("wrote %d files into %s" % (len(written), args.out))
