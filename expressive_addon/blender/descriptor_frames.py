@@ -10,10 +10,12 @@ class DescriptorSettings:
     """Plain parameters of the descriptor, taken from ``scene.expressive`` or given directly."""
 
     def __init__(self, foreshortening=0.4, iterations=10, units='PIXEL', importance_mode='NONE',
-                 importance_image=None, focus_distance=5.0, focus_falloff=2.0, backend='NUMPY'):
+                 importance_image=None, focus_distance=5.0, focus_falloff=2.0, backend='NUMPY',
+                 scale=0.0):
         self.backend = backend
         self.foreshortening = float(foreshortening)
         self.iterations = int(iterations)
+        self.scale = float(scale)
         self.units = units
         self.importance_mode = importance_mode
         self.importance_image = importance_image
@@ -24,12 +26,21 @@ class DescriptorSettings:
     def from_scene(cls, scene):
         st = scene.expressive
         return cls(st.foreshortening, st.iterations, st.units, st.importance_mode,
-                   st.importance_image, st.focus_distance, st.focus_falloff, st.backend)
+                   st.importance_image, st.focus_distance, st.focus_falloff, st.backend,
+                   st.descriptor_scale)
+
+    def iterations_for(self, height):
+        """Diffusion steps on a frame ``height`` px high: from ``scale`` (a
+        fraction of the frame height, so the look holds at any resolution)
+        when it is > 0, else ``iterations`` as they are."""
+        if self.scale > 0:
+            return descriptor.iterations_for_scale(self.scale, int(height))
+        return self.iterations
 
     def metadata(self):
         return {"descriptor": {
             "foreshortening": self.foreshortening, "iterations": self.iterations,
-            "units": self.units, "importance": self.importance_mode}}
+            "scale": self.scale, "units": self.units, "importance": self.importance_mode}}
 
 
 def importance_map(passes, settings):
@@ -56,7 +67,7 @@ def compute_with_report(passes, settings, backend=None):
     pixel_size = passes.pixel_size if settings.units == 'WORLD' else None
     return descriptor_backend.compute(
         passes.normal, passes.depth, backend=backend or settings.backend,
-        foreshortening=settings.foreshortening, iterations=settings.iterations,
+        foreshortening=settings.foreshortening, iterations=settings.iterations_for(passes.shape[0]),
         importance=importance_map(passes, settings), pixel_size=pixel_size)
 
 

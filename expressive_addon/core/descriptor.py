@@ -41,6 +41,9 @@ __all__ = [
     "silhouette_weight",
     "crease_weight",
     "diffuse",
+    "MAX_ITERATIONS",
+    "diffusion_sigma",
+    "iterations_for_scale",
     "tensor_from_gradient",
     "principal",
     "shape_index",
@@ -320,6 +323,32 @@ def crease_weight(nx, ny, nz, valid, angle=DEFAULT_CREASE_ANGLE):
     wc = _smoothstep(mindot, float(np.cos(0.5 * angle)), float(np.cos(angle)))
     np.multiply(wc, valid, out=wc)
     return wc
+
+
+#: The largest diffusion step count the settings accept.
+MAX_ITERATIONS = 500
+
+
+def diffusion_sigma(iterations, step=0.25):
+    """The reach, in pixels, of ``iterations`` explicit diffusion steps of
+    size ``step`` with conductance 1: the heat equation run for a time
+    ``t = step * iterations`` blurs by a Gaussian of standard deviation
+    ``sqrt(2 t)`` px per axis."""
+    return float(np.sqrt(2.0 * step * max(float(iterations), 0.0)))
+
+
+def iterations_for_scale(scale, height, *, step=0.25, max_iterations=MAX_ITERATIONS):
+    """Diffusion steps whose reach (:func:`diffusion_sigma`) is ``scale`` times
+    the frame ``height``: ``round((scale * height)^2 / (2 step))``, at most
+    ``max_iterations``. A scale given as a fraction of the frame height
+    keeps the same look at any resolution: half the height, a quarter of the
+    steps, the same features. ``scale`` 0 gives 0."""
+    scale = float(scale)
+    if not np.isfinite(scale) or scale < 0:
+        raise ValueError(f"scale must be finite and >= 0; got {scale!r}")
+    height = _check_int(height, "height")
+    sigma = scale * height
+    return int(min(max_iterations, round(sigma * sigma / (2.0 * step))))
 
 
 def diffuse(grad, conductance, iterations, *, counts=None, step=0.25, workers=1):

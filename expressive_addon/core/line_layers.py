@@ -33,9 +33,10 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-from . import brushes, lines
+from . import brushes, descriptor, lines
 
-__all__ = ["LayerSpec", "FrameInputs", "DEFAULT_HEIGHT_SCALE", "COLOR_SOURCES", "BACKGROUNDS",
+__all__ = ["LayerSpec", "FrameInputs", "DEFAULT_HEIGHT_SCALE", "DEFAULT_SCALE", "COLOR_SOURCES",
+           "BACKGROUNDS",
            "render_layer", "render_layers", "compose", "needs"]
 
 _F32 = np.float32
@@ -63,6 +64,8 @@ class LayerSpec:
     kind: str = "contour"            # lines.KINDS
     enabled: bool = True
     iterations: int = 0              # scale: diffusion of the feature field
+    scale: float = None              # scale as a fraction of the frame height (overrides
+                                     # iterations); None: iterations, or the kind's default
     samples: int = 4                 # k: 2k + 1 profile samples (k >= 2 for a cubic)
     mode: str = "ink"                # brushes.MODES except 'custom'
     footprint: str = "disk"          # brushes.FOOTPRINTS, or a path handled by the caller
@@ -135,6 +138,8 @@ class LayerSpec:
         if not isinstance(self.scale_with_height, bool):
             bad("scale_with_height", "must be true or false")
         number("iterations", 0, 500, integer=True)
+        if self.scale is not None:
+            number("scale", 0, 0.1)
         number("samples", 2, 16, integer=True)
         if self.mode not in ("ink", "pencil", "airbrush"):
             bad("mode", "must be one of ink, pencil, airbrush")
@@ -168,6 +173,20 @@ class LayerSpec:
         if not isinstance(self.extra, dict):
             bad("extra", "must be a mapping of brush keywords")
         return self
+
+    def effective_iterations(self, height):
+        """Diffusion steps of this layer on a frame ``height`` px high:
+        ``scale`` as a fraction of the height when it is set (see
+        :func:`descriptor.iterations_for_scale`), else ``iterations`` when it
+        is > 0, else the kind's :data:`DEFAULT_SCALE` (luminance edges: 0.6 %
+        of the height, which turns fur, grain and sensor noise of
+        photographs into clean drawings at any resolution)."""
+        scale = self.scale
+        if scale is None:
+            if self.iterations > 0:
+                return int(self.iterations)
+            scale = DEFAULT_SCALE.get(self.kind, 0.0)
+        return descriptor.iterations_for_scale(scale, int(height))
 
     @property
     def reference_height(self):
@@ -211,6 +230,13 @@ class FrameInputs:
         raise ValueError("the frame has no image: give depth, normal, luminance or color")
 
 
+#: Default feature scale per kind as a fraction of the frame height, used
+#: when a layer sets neither ``scale`` nor ``iterations`` (the other kinds
+#: have none: contours and edges are sharp, ridges and valleys take the
+#: descriptor's scale).
+DEFAULT_SCALE = {"luminance_edge": 0.006}
+
+
 def needs(kind):
     """The :class:`FrameInputs` fields a line kind reads, as a tuple of names."""
     return {
@@ -234,20 +260,21 @@ def _check_inputs(spec, inp):
 
 def _feature(spec, inp):
     kind = spec.kind
+    iterations = spec.effective_iterations(inp.shape[0])
     if kind == "contour":
-        h, theta = lines.features("contour", depth=inp.depth, iterations=spec.iterations)
+        h, theta = lines.features("contour", depth=inp.depth, iterations=iterations)
         d = np.asarray(inp.depth, _F32)
         ok = np.isfinite(d) & (d > 0)
         med = float(np.median(d[ok])) if ok.any() else 1.0
         h = h / _F32(max(med, 1e-12))
     elif kind == "surface_edge":
         h, theta = lines.features("surface_edge", normal=inp.normal, depth=inp.depth,
-                                  iterations=spec.iterations)
+                                  iterations=iterations)
     elif kind == "luminance_edge":
         h, theta = lines.features("luminance_edge", luminance=inp.luminance,
-                                  iterations=spec.iterations)
+                                  iterations=iterations)
     else:
-        h, theta = lines.features(kind, descriptor=inp.get_descriptor(), iterations=spec.iterations)
+        h, theta = lines.features(kind, descriptor=inp.get_descriptor(), iterations=iterations)
     return h.astype(_F32), theta
 
 

@@ -35,6 +35,7 @@ FORMAT = "expressive-preset-1"
 SETTINGS = {
     "foreshortening": ("float", 0.0, 1.0),
     "iterations": ("int", 0, 500),
+    "descriptor_scale": ("float", 0.0, 0.1),
     "units": ("enum", ("PIXEL", "WORLD")),
     "descriptor_type": ("enum", ("VIEW", "HYBRID")),
     "importance_mode": ("enum", ("NONE", "DEPTH", "IMAGE")),

@@ -87,7 +87,10 @@ class EXPRESSIVE_PT_descriptor(_RenderPanel, bpy.types.Panel):
             return
         layout.prop(st, "backend")
         layout.prop(st, "foreshortening")
-        layout.prop(st, "iterations")
+        layout.prop(st, "descriptor_scale")
+        row = layout.row()
+        row.active = st.descriptor_scale == 0
+        row.prop(st, "iterations")
         layout.prop(st, "units")
         layout.prop(st, "importance_mode")
         if st.importance_mode == 'DEPTH':
@@ -177,9 +180,14 @@ class EXPRESSIVE_PT_lines(_RenderPanel, bpy.types.Panel):
             l = st.line_layers[st.line_layer_index]
             box = layout.column()
             box.prop(l, "kind")
-            box.prop(l, "iterations")
+            box.prop(l, "relative_scale")
+            row = box.row()
+            row.active = l.relative_scale == 0
+            row.prop(l, "iterations")
             box.prop(l, "height_scale")
             box.prop(l, "threshold")
+            box.prop(l, "strong")
+            box.prop(l, "min_length")
             box.prop(l, "mode")
             if l.mode == 'ink':
                 box.prop(l, "ink_width")

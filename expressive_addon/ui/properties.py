@@ -59,6 +59,11 @@ class ExpressiveLineLayer(bpy.types.PropertyGroup):
         name="Scale", description="Diffusion steps on the feature before lines are found: more "
         "steps keep only larger features (ridges and valleys use the descriptor's scale)",
         default=0, min=0, max=500, soft_max=60)
+    relative_scale: FloatProperty(
+        name="Relative Scale", description="Scale as a fraction of the frame height (the reach "
+        "of the diffusion): the same lines at any resolution. 0: Scale (steps) when it is above "
+        "0, else the type's default (luminance edges 0.006, the others none)",
+        default=0.0, min=0.0, max=0.1, soft_max=0.02, precision=4, step=0.01)
     samples: IntProperty(
         name="Profile Samples", description="k: each pixel fits a cubic to 2k+1 samples across "
         "the line; larger values find wider lines", default=4, min=2, max=16)
@@ -98,6 +103,14 @@ class ExpressiveLineLayer(bpy.types.PropertyGroup):
     threshold: FloatProperty(
         name="Threshold", description="Features weaker than this fraction of the strength "
         "scale get no line", default=0.2, min=0.0, max=1.0, subtype='FACTOR')
+    strong: FloatProperty(
+        name="Strong", description="Hysteresis: a line is drawn only if it reaches this fraction "
+        "of the strength scale somewhere; it is then followed while it stays above Threshold. "
+        "Drops weak specks, keeps long lines whole", default=0.5, min=0.0, max=1.0,
+        subtype='FACTOR')
+    min_length: FloatProperty(
+        name="Minimum Length", description="Lines shorter than this (pixels along the line) "
+        "are specks and are not drawn", default=8.0, min=0.0, max=10000.0, soft_max=50.0)
     scale_with_height: BoolProperty(
         name="Size Follows Strength", description="Thinner brush on weaker features",
         default=False)
@@ -147,6 +160,8 @@ class ExpressiveLineLayer(bpy.types.PropertyGroup):
             iterations=int(self.iterations), samples=int(self.samples), mode=self.mode,
             footprint=self.footprint, size=float(self.size), ink_width=float(self.ink_width),
             pencil_sigma=float(self.pencil_sigma), height_scale=float(self.height_scale),
+            scale=float(self.relative_scale) if self.relative_scale > 0 else None,
+            strong=float(self.strong), min_length=float(self.min_length),
             threshold=float(self.threshold), scale_with_height=bool(self.scale_with_height),
             color_source=self.color_source, color=tuple(self.color),
             ramp_low=tuple(self.ramp_low), ramp_high=tuple(self.ramp_high),
@@ -158,12 +173,14 @@ class ExpressiveLineLayer(bpy.types.PropertyGroup):
 
     def from_spec(self, spec):
         for key in ("name", "kind", "enabled", "iterations", "samples", "mode", "size",
-                    "ink_width", "pencil_sigma", "threshold", "scale_with_height",
+                    "ink_width", "pencil_sigma", "threshold", "strong", "min_length",
+                    "scale_with_height",
                     "color_source", "color", "ramp_low", "ramp_high", "opacity", "paper",
                     "interruptions", "color_jitter", "wobble", "wobble_rotation",
                     "noise_scale", "seed"):
             setattr(self, key, getattr(spec, key))
         self.height_scale = spec.height_scale      # after kind, whose update resets it
+        self.relative_scale = spec.scale or 0.0
         if spec.footprint in ("disk", "square", "soft", "rough", "IMAGE"):
             self.footprint = spec.footprint
 
@@ -214,8 +231,16 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
     iterations: IntProperty(
         name="Scale (Iterations)",
         description="Anisotropic diffusion steps: more steps show coarser shape features, "
-                    "fewer show fine detail. Detail follows the on-screen size of objects",
+                    "fewer show fine detail. Detail follows the on-screen size of objects. "
+                    "Used when Relative Scale is 0",
         default=10, min=0, soft_max=60,
+    )
+    descriptor_scale: FloatProperty(
+        name="Relative Scale",
+        description="Descriptor scale as a fraction of the frame height (the reach of the "
+                    "diffusion, sigma = scale x height): the same features at any resolution "
+                    "or resolution percentage. 0 uses Scale (Iterations) as it is",
+        default=0.0, min=0.0, max=0.1, soft_max=0.02, precision=4, step=0.01,
     )
     descriptor_type: EnumProperty(
         name="Descriptor",

@@ -47,7 +47,9 @@ def test_luminance_edges_on_a_plain_image_sequence(tmp_path, capsys):
         d = np.hypot(col - (24 + 3 * (f - 1)), row - 32)
         assert on.sum() > 100 and np.abs(d[on] - 20).max() < 2.0   # on the disk's rim
         comp = read(out / ("lines.%04d.png" % f))
-        assert np.allclose(comp[on, 0], 1, atol=0.02) and comp[on, 1].max() < 0.02
+        solid = layer[..., 3] > 0.98        # the lines' cores (their edges are anti-aliased)
+        assert solid.sum() > 50
+        assert np.allclose(comp[solid, 0], 1, atol=0.02) and comp[solid, 1].max() < 0.02
         assert np.allclose(comp[32, 24 + 3 * (f - 1), :3], 0.9, atol=0.01)   # photo kept
     # Again: finished frames are kept.
     assert cli.main(["lines", "--beauty", str(tmp_path / "photo.####.png"), "--output",
