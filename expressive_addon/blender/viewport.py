@@ -52,7 +52,6 @@ Rules (see docs/viewport.md):
 
 from __future__ import annotations
 
-import math
 import sys
 import threading
 import time
@@ -620,6 +619,8 @@ def _draw_callback():
         if view is None or not live_enabled(context.scene):
             return
         note_view(view)
+        if view.eligible and _settings_signature(context.scene) != _state["settings"]:
+            _state["dirty"] = True      # a setting changed without a depsgraph update
         if _state["dirty"]:
             _arm()
         if view.eligible and _state["owner"] is not None and _state["owner"] != view.key \
@@ -690,10 +691,9 @@ def _on_render_init(scene, *_args):
     if threading.current_thread() is threading.main_thread():
         release(scene)
     elif images_source() == 'viewport':
-        _state["problem"] = ("a render started from Blender's own menu ran off the main "
-                             "thread while the viewport held the descriptor images: it used "
-                             "the viewport's descriptor. Render with F12 or the Expressive "
-                             "operators instead")
+        _report("a render started from Blender's own menu ran off the main thread while "
+                "the viewport held the descriptor images: it used the viewport's descriptor. "
+                "Render with F12 / Ctrl+F12 or the Expressive operators instead")
 
 
 @bpy.app.handlers.persistent

@@ -313,7 +313,8 @@ in camera view"""
             layout.prop(self, name)
 
     def execute(self, context):
-        from ..blender import shape_picking
+        from ..blender import shape_picking, viewport
+        viewport.release(context.scene)     # pick from the camera's descriptor, not a view's
         alpha = (self.curvature_scale if self.properties.is_property_set("curvature_scale")
                  else None)
         # Adjust Last Operation runs this instance again after an undo, which leaves the

@@ -12,7 +12,6 @@ Reference: the NumPy descriptor of the *same view* at the *same pixel*:
   test_raster measured raster vs Cycles at 2.1e-4).
 """
 
-import math
 
 import numpy as np
 import pytest
@@ -21,7 +20,7 @@ bpy = pytest.importorskip("bpy")
 
 import mathutils  # noqa: E402
 
-from expressive_addon.blender import (compat, descriptor_frames, frame_refresh, images,  # noqa: E402
+from expressive_addon.blender import (compat, frame_refresh, images,  # noqa: E402
                                       materials, node_builder, passes, raster, viewport)
 from expressive_addon.core import camera as core_camera  # noqa: E402
 from expressive_addon.core import descriptor as core_descriptor  # noqa: E402
@@ -417,3 +416,80 @@ def test_handlers_registered_and_removed():
     finally:
         expressive_addon.unregister()
     assert ours() == []
+
+
+# --------------------------------------------------------------------------
+# Edit mode, and what the draw handler records
+
+
+def test_edit_mode_rasters_the_edited_mesh(registered):
+    import bmesh
+    scene, ob = _scene("sphere")
+    bpy.context.view_layer.objects.active = ob
+    view, proj = _look_at((0, -5, 0)), _projection('ORTHO', VIEW, ortho_scale=4.0)
+    dg = bpy.context.evaluated_depsgraph_get()
+    r0 = viewport.refresh_view(scene, dg, view, proj, *VIEW)
+    bpy.ops.object.mode_set(mode='EDIT')
+    try:
+        bm = bmesh.from_edit_mesh(ob.data)
+        for v in bm.verts:
+            v.co *= 1.4
+        bmesh.update_edit_mesh(ob.data)
+        bpy.context.view_layer.update()
+        assert viewport._state["dirty"] or not viewport._state["views"]
+        dg = bpy.context.evaluated_depsgraph_get()
+        r1 = viewport.refresh_view(scene, dg, view, proj, *VIEW)
+    finally:
+        bpy.ops.object.mode_set(mode='OBJECT')
+    assert r0.status == r1.status == 'LIVE'
+    # The edited (larger) sphere covers more pixels, and curves less per pixel.
+    assert r1.passes.coverage.sum() > 1.5 * r0.passes.coverage.sum()
+    inner0 = r0.descriptor.valid & (r0.descriptor.conductance > 0.9)
+    inner1 = r1.descriptor.valid & (r1.descriptor.conductance > 0.9)
+    assert np.median(r1.descriptor.mean[inner1]) < np.median(r0.descriptor.mean[inner0])
+
+
+class _Obj:
+    """A stand-in for Blender's area, region, space and region data (no window here)."""
+    def __init__(self, ptr, **kw):
+        self._ptr = ptr
+        self.__dict__.update(kw)
+
+    def as_pointer(self):
+        return self._ptr
+
+
+def test_view_from_context_records_the_region():
+    scene, _ob = _scene("sphere")
+    view = mathutils.Matrix(_look_at((0, -5, 1)).tolist())
+    proj = mathutils.Matrix(_projection('PERSP', VIEW).tolist())
+
+    def ctx(perspective='PERSP', quad=False, shading='MATERIAL'):
+        main = _Obj(30, view_matrix=view, window_matrix=proj, perspective_matrix=proj @ view,
+                    view_perspective=perspective)
+        side = _Obj(31, view_matrix=view, window_matrix=proj, perspective_matrix=proj @ view,
+                    view_perspective='ORTHO')
+        space = _Obj(20, type='VIEW_3D', shading=_Obj(0, type=shading), region_3d=main,
+                     region_quadviews=[side, side, side, main] if quad else [])
+        return main, side, space
+
+    main, side, space = ctx()
+    c = _Obj(0, area=_Obj(10), region=_Obj(11, width=VIEW[0], height=VIEW[1]), space_data=space,
+             region_data=main, scene=scene)
+    v = viewport.view_from_context(c)
+    assert v.key == (10, 11) and (v.width, v.height) == VIEW and v.eligible
+    assert np.allclose(v.view_matrix, np.array(view)) and not v.quad_side
+    # Quad view: a locked side quadrant never owns; the user-perspective one may.
+    main, side, space = ctx(quad=True)
+    c.space_data, c.region_data = space, side
+    assert viewport.view_from_context(c).quad_side
+    c.region_data = main
+    assert not viewport.view_from_context(c).quad_side
+    # Camera view: the camera frame's height in the region sets the scale.
+    main, side, space = ctx(perspective='CAMERA')
+    c.space_data, c.region_data = space, main
+    assert viewport.view_from_context(c).camera_frame_height > 0
+    # Solid shading is recorded but not eligible.
+    main, side, space = ctx(shading='SOLID')
+    c.space_data, c.region_data = space, main
+    assert not viewport.view_from_context(c).eligible
