@@ -403,10 +403,11 @@ def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
         non-round footprints ('square', 'rough', images).
     The noises use ``noise_scale`` and ``octaves``; every amount at 0 gives
     exactly the image without it.
-    antialias : with the 'disk' footprint (default True), coverage is
-        analytic instead of point-sampled: each output pixel gets
-        :func:`band_coverage` of its distance to the brush (a one-pixel box
-        filter). Ink brushes are then centred on the pixel's *skeleton point*
+    antialias : True (:data:`FILTER_WIDTH`, 2 px), a filter width in px, or
+        False / 0. With the 'disk' footprint, coverage is then analytic
+        instead of point-sampled: each output pixel gets
+        :func:`band_coverage` of its distance to the brush (a tent pixel
+        filter that wide). Ink brushes are then centred on the pixel's *skeleton point*
         (pixel + offset * direction, the sub-pixel line position the profile
         fit found) as capsules along the skeleton tangent, and combined by
         maximum: alpha is the coverage of the union of the brushes (ink's
@@ -424,6 +425,9 @@ def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
                       ("color_jitter", color_jitter)):
         if not (0 <= amt <= 1):
             raise ValueError(f"{name} must be in [0, 1]; got {amt!r}")
+    if not isinstance(antialias, bool) and not (np.isfinite(antialias) and 0 <= antialias <= 8):
+        raise ValueError(f"antialias must be True, False or a filter width in [0, 8] px; "
+                         f"got {antialias!r}")
     for name, amt in (("wobble", wobble), ("wobble_rotation", wobble_rotation)):
         if not (np.isfinite(amt) and amt >= 0):
             raise ValueError(f"{name} must be finite and >= 0; got {amt!r}")
@@ -514,13 +518,14 @@ def render(profiles: Profiles, mode="ink", *, footprint="disk", size=3.0,
     if wobble_rotation > 0:
         rot = (_F32(wobble_rotation) * (2 * noise(seed + 19) - 1)).astype(_F32)
     if antialias and fp.disk:
+        fw = FILTER_WIDTH if antialias is True else float(antialias)
         if mode == "ink":
             planes = _accumulate_coverage(H, W, idx, wa, col, tx, ty, sa, centre_off=off,
                                           disp=disp, combine="max",
-                                          half_length=CAPSULE_HALF_LENGTH)
+                                          half_length=CAPSULE_HALF_LENGTH, filter_width=fw)
         else:
             planes = _accumulate_coverage(H, W, idx, wa, col, tx, ty, sa, disp=disp,
-                                          combine="sum")
+                                          combine="sum", filter_width=fw)
     else:
         planes = _accumulate(H, W, idx, wa, col, tx, ty, sa, fp, disp, rot, sparse=True)
     del off
@@ -749,29 +754,42 @@ def _accumulate(H, W, idx, wa, col, tx, ty, sa, fp, disp=None, rot=None, sparse=
 CAPSULE_HALF_LENGTH = 0.5
 
 
-def band_coverage(r, width):
+#: Width (px) of the tent filter of anti-aliased brushes: the reconstruction
+#: filter of bilinear interpolation (standard deviation 0.41 px), about as
+#: soft as Freestyle's strokes; the box of one pixel is 0.29 px.
+FILTER_WIDTH = 2.0
+
+
+def band_coverage(r, width, filter_width=FILTER_WIDTH):
     """Coverage in [0, 1] of a pixel whose centre lies at distance ``r`` >= 0
-    (px) from the centre line of a band ``width`` px wide: the overlap of
-    ``[r - width/2, r + width/2]`` with the pixel's extent ``[-1/2, 1/2]``
-    (a one-pixel box filter across the band). 1 inside a band wider than a
-    pixel, a linear ramp over the pixel at its edge, and at most ``width``
-    for bands thinner than a pixel, which therefore fade instead of breaking
-    into dots. Float32, vectorised."""
+    (px) from the centre line of a band ``width`` px wide, seen through a
+    tent (triangle) pixel filter ``filter_width`` px wide:
+    ``F(r + width/2) - F(r - width/2)`` with F the filter's cumulative
+    distribution. 1 inside a band wider than the filter, a smooth step of
+    ``filter_width`` px at its edge, and at most about ``2 width /
+    filter_width`` for bands thinner than a pixel, which therefore fade in
+    opacity instead of breaking into dots. Float32, vectorised."""
+    if not filter_width > 0:
+        raise ValueError(f"filter_width must be > 0; got {filter_width!r}")
     r = np.asarray(r, _F32)
     half = np.asarray(width, _F32) * _F32(0.5)
-    hi = np.minimum(r + half, _F32(0.5))
-    lo = np.maximum(r - half, _F32(-0.5))
-    return np.clip(hi - lo, 0, 1).astype(_F32, copy=False)
+    h = _F32(0.5 * filter_width)
+    inv = _F32(1.0 / (2.0 * h * h))
+
+    def cdf(x):
+        x = np.clip(x, -h, h)
+        return np.where(x <= 0, (x + h) * (x + h) * inv, 1 - (h - x) * (h - x) * inv)
+    return np.clip(cdf(r + half) - cdf(r - half), 0, 1).astype(_F32, copy=False)
 
 
 def _accumulate_coverage(H, W, idx, wa, col, tx, ty, sa, centre_off=None, disp=None,
-                         combine="max", half_length=0.0):
+                         combine="max", half_length=0.0, filter_width=FILTER_WIDTH):
     """Anti-aliased 'disk' brushes: pixel ``idx[i]`` paints, with weight
     ``wa[i]``, a round brush of diameter ``sa[i]`` whose centre is the pixel
     moved by ``centre_off[i]`` along its direction (the skeleton point, for
     ink) and by ``disp[i]``; with ``half_length`` > 0 the brush is a capsule
     of that half-length along the skeleton tangent ``(-ty, tx)``. The value
-    at an output pixel is ``wa * band_coverage(distance, sa)``, the distance
+    at an output pixel is ``wa * band_coverage(distance, sa, filter_width)``, the distance
     being from the pixel centre to the brush's centre point (or segment).
 
     combine 'max': alpha is the largest contribution (the coverage of the
@@ -800,7 +818,7 @@ def _accumulate_coverage(H, W, idx, wa, col, tx, ty, sa, centre_off=None, disp=N
         cx += disp[:, 0]
         cy += disp[:, 1]
     L = _F32(half_length)
-    reach = sa * _F32(0.5) + _F32(0.5) + L + np.sqrt(cx * cx + cy * cy)
+    reach = sa * _F32(0.5) + _F32(0.5 * filter_width) + L + np.sqrt(cx * cx + cy * cy)
     order = np.argsort(-reach, kind="stable")
     idx, wa, tx, ty, sa, cx, cy, reach = (a[order] for a in (idx, wa, tx, ty, sa, cx, cy, reach))
     if per_pixel:
@@ -830,7 +848,7 @@ def _accumulate_coverage(H, W, idx, wa, col, tx, ty, sa, centre_off=None, disp=N
                 r = np.sqrt(dp * dp + dt * dt)
             else:
                 r = np.sqrt(ex * ex + ey * ey)
-            cov = band_coverage(r, sa[:n])
+            cov = band_coverage(r, sa[:n], filter_width)
             sel = np.flatnonzero(cov > 0)
             if sel.size == 0:
                 continue

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from expressive_addon.core import brushes, lines
-from expressive_addon.core.brushes import composite, render, splat, tone_map, value_noise, weights
+from expressive_addon.core.brushes import band_coverage, composite, render, splat, tone_map, value_noise, weights
 from expressive_addon.core.lines import Profiles, extract_profiles
 
 S = 4.0
@@ -48,7 +48,8 @@ def test_ink_is_crisp_and_thin():
     assert out.dtype == np.float32 and out.shape == (N, N, 4)
     # Anti-aliased: the lines' cores are opaque, their edges partial.
     a = out[..., 3]
-    assert a.max() > 0.95 and ((a > 0.1) & (a < 0.9)).sum() > 0.3 * (a > 0.1).sum()
+    assert a.max() > 0.95 * band_coverage(0.0, 1.0)     # a 1 px line seen through the filter
+    assert ((a > 0.1) & (a < 0.9)).sum() > 0.3 * (a > 0.1).sum()
     assert np.allclose(out[..., :3], 0)                  # black ink
     a = (a > 0.5).astype(np.float32)
     for ray in (a[int(C), int(C) + 8:], a[int(C) + 8:, int(C)], a[int(C), :int(C) - 8]):

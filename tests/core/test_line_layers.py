@@ -44,7 +44,8 @@ def test_opacity_colour_and_compose_order():
     inp = FrameInputs(normal=normal, depth=depth)
     red = render_layer(LayerSpec(kind="contour", color=(1, 0, 0), opacity=0.5, size=2.0), inp)
     a = red[..., 3]
-    assert np.isclose(a.max(), 0.5)
+    full = render_layer(LayerSpec(kind="contour", color=(1, 0, 0), size=2.0), inp)[..., 3]
+    assert full.max() > 0.95 and np.allclose(a, 0.5 * full) and np.isclose(a.max(), 0.5, atol=0.03)
     on = a > 0
     assert np.allclose(red[on, 0], a[on]) and np.allclose(red[on, 1:3], 0)   # premultiplied red
     blue = render_layer(LayerSpec(kind="contour", color=(0, 0, 1), size=2.0), inp)
@@ -52,14 +53,18 @@ def test_opacity_colour_and_compose_order():
     top_blue = compose([red, blue], "RENDER", color=bg)
     top_red = compose([blue, red], "RENDER", color=bg)
     px = np.unravel_index(np.argmax(blue[..., 3] * (a > 0.4)), a.shape)
-    assert np.allclose(top_blue[px], (0, 0, 1, 1), atol=1e-6)
-    assert np.allclose(top_red[px], (0.5, 0, 0.5, 1), atol=1e-6)
+    ab, ar = blue[px][3], red[px][3]                     # anti-aliased: not exactly 1 and 0.5
+    assert ab > 0.98 and abs(ar - 0.5) < 0.03
+    over = lambda top, bottom: top[:3] + (1 - top[3]) * bottom        # premultiplied over
+    assert np.allclose(top_blue[px], np.r_[over(blue[px], over(red[px], 0.25)), 1], atol=1e-6)
+    assert np.allclose(top_red[px], np.r_[over(red[px], over(blue[px], 0.25)), 1], atol=1e-6)
+    assert top_blue[px][2] > 0.97 and abs(top_red[px][0] - 0.5) < 0.03
     assert np.allclose(top_blue[0, 0], (0.25, 0.25, 0.25, 1))   # background kept
     paper = compose([blue], "PAPER", paper_color=(1, 1, 0.9))
     assert np.allclose(paper[0, 0], (1, 1, 0.9, 1))
     clear = compose([red], "TRANSPARENT")
     assert clear[0, 0, 3] == 0
-    assert np.allclose(clear[px], (1, 0, 0, 0.5), atol=1e-6)   # straight alpha out
+    assert np.allclose(clear[px], (1, 0, 0, ar), atol=1e-6)    # straight alpha out
 
 
 def test_ridge_layer_from_a_lazy_descriptor_and_valleys_elsewhere():

@@ -60,10 +60,10 @@ def test_ink_coverage_matches_a_16x_supersampled_ring(width):
     p = circle_profiles()
     aa = render(p, "ink", size=width, ink_width=1.5)[..., 3]
     point = render(p, "ink", size=width, ink_width=1.5, antialias=False)[..., 3]
-    assert edge_error(aa, ref) < 0.05
+    assert edge_error(aa, ref) < 0.08           # the 2 px tent is a little softer than the area
     assert edge_error(point, ref) > 0.15          # the point-sampled brush did not pass
-    # crisp: the core of the line is opaque
-    assert aa[ref == 1].min() > 0.99
+    # crisp: the core of the line is opaque (within the 2 px filter's reach)
+    assert aa[ref == 1].min() > 0.85 and aa[ref == 1].mean() > 0.9
 
 
 @pytest.mark.parametrize("width", [3.0, 2.0, 1.0])
@@ -87,7 +87,8 @@ def test_sub_pixel_widths_fade_instead_of_breaking():
     p = circle_profiles()
     for width in (0.5, 0.25):
         a = render(p, "ink", size=width, ink_width=1.5)[..., 3]
-        assert 0.8 * width < a.max() <= width + 1e-6
+        assert 0.8 * band_coverage(0.0, width) < a.max() <= band_coverage(0.0, width) + 1e-6
+        assert a.max() < 0.8
         # unbroken: one 8-connected ring of faint ink, every 10-degree sector drawn
         frag = M.fragments(a, threshold=0.3 * width)
         assert frag.components == 1 and frag.count == 0
@@ -98,13 +99,22 @@ def test_sub_pixel_widths_fade_instead_of_breaking():
     assert render(p, "ink", size=0.5, ink_width=1.5, antialias=False)[..., 3].max() == 1
 
 
-def test_band_coverage_is_the_box_filtered_band():
+def test_band_coverage_is_the_tent_filtered_band():
+    # the band's edge: half covered, a smooth step of the filter's width
     assert band_coverage(0.0, 3.0) == 1
     assert band_coverage(1.5, 3.0) == pytest.approx(0.5)
-    assert band_coverage(2.0, 3.0) == 0
-    assert band_coverage(0.0, 0.4) == pytest.approx(0.4)
-    assert band_coverage(0.3, 0.4) == pytest.approx(0.4)     # still inside the pixel
-    assert band_coverage(0.5, 0.4) == pytest.approx(0.2)
+    assert band_coverage(2.5, 3.0) == 0 and band_coverage(0.5, 3.0) == 1
+    assert 0.5 < band_coverage(1.0, 3.0) < band_coverage(0.6, 3.0) < 1
+    # the coverage integrates the band: the sum over a dense row of offsets is its width
+    r = np.abs(np.arange(-4, 4, 1 / 64) + 1 / 128)
+    for w in (3.0, 0.4):
+        assert band_coverage(r, w).sum() / 64 == pytest.approx(w, rel=1e-3)
+    # thin bands: peak about 2 width / filter width (a 2 px tent)
+    assert band_coverage(0.0, 0.4) == pytest.approx(1 - (1 - 0.2) ** 2, rel=1e-5)
+    # a one-pixel tent is sharper than the default
+    assert band_coverage(1.0, 3.0, 1.0) > band_coverage(1.0, 3.0)
+    with pytest.raises(ValueError, match="filter_width"):
+        band_coverage(0.0, 1.0, 0.0)
 
 
 # ---------------------------------------------------------------------------
