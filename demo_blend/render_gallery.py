@@ -156,8 +156,9 @@ def render_lines(stem, scene, p, out_dir, styles=None):
     written = []
     view = colour.view_settings(scene)
     for style, background, specs in styles or LINE_STYLES.get(stem.split("_")[0], []):
-        settings = lines_stage.LinesSettings(specs, background=background, view=view,
-                                             write_layers=False)
+        settings = lines_stage.LinesSettings(
+            specs, background=background, view=view, write_layers=False,
+            pixel_scale=p.camera.full_size[1] / scene.render.resolution_y)   # the passes at their %
         comp, _layers = lines_stage.draw(lines_stage.frame_inputs(p, settings), settings)
         written.append(images.write_png(os.path.join(out_dir, "%s_lines_%s.png" % (stem, style)),
                                         comp))

@@ -11,11 +11,13 @@ class DescriptorSettings:
 
     def __init__(self, foreshortening=0.4, iterations=10, units='PIXEL', importance_mode='NONE',
                  importance_image=None, focus_distance=5.0, focus_falloff=2.0, backend='NUMPY',
-                 scale=0.0):
+                 scale=0.0, pixel_scale=1.0):
         self.backend = backend
         self.foreshortening = float(foreshortening)
         self.iterations = int(iterations)
         self.scale = float(scale)
+        #: the frame's size relative to 100 % (resolution percentage / 100)
+        self.pixel_scale = float(pixel_scale)
         self.units = units
         self.importance_mode = importance_mode
         self.importance_image = importance_image
@@ -27,15 +29,16 @@ class DescriptorSettings:
         st = scene.expressive
         return cls(st.foreshortening, st.iterations, st.units, st.importance_mode,
                    st.importance_image, st.focus_distance, st.focus_falloff, st.backend,
-                   st.descriptor_scale)
+                   st.descriptor_scale, scene.render.resolution_percentage / 100.0)
 
     def iterations_for(self, height):
         """Diffusion steps on a frame ``height`` px high: from ``scale`` (a
         fraction of the frame height, so the look holds at any resolution)
-        when it is > 0, else ``iterations`` as they are."""
+        when it is > 0, else ``iterations``, which are steps at 100 %, for
+        the frame's resolution percentage (:func:`descriptor.rescaled_iterations`)."""
         if self.scale > 0:
             return descriptor.iterations_for_scale(self.scale, int(height))
-        return self.iterations
+        return descriptor.rescaled_iterations(self.iterations, self.pixel_scale)
 
     def metadata(self):
         return {"descriptor": {

@@ -42,8 +42,11 @@ class LinesSettings:
 
     def __init__(self, specs, *, background="RENDER", paper_color=(1.0, 1.0, 1.0),
                  write_layers=True, view=None, descriptor=None, footprint_paths=None,
-                 scene_frame_path=None, overwrite=False, placeholders=False):
+                 scene_frame_path=None, overwrite=False, placeholders=False, pixel_scale=1.0):
         self.specs = list(specs)
+        #: the frame's size relative to 100 % (resolution percentage / 100): layer sizes
+        #: are defined at 100 % and follow it (core.line_layers.FrameInputs.pixel_scale)
+        self.pixel_scale = float(pixel_scale)
         #: None: frames are ``lines.<frame>.png`` in the Expressive folder; else a function
         #: frame -> Blender's output path of that frame (the composite takes its name, .png).
         self.scene_frame_path = scene_frame_path
@@ -82,7 +85,8 @@ class LinesSettings:
                    descriptor=desc, footprint_paths=paths,
                    scene_frame_path=(lambda f: render.frame_path(frame=f)) if by_scene else None,
                    overwrite=render.use_overwrite if by_scene else st.overwrite,
-                   placeholders=by_scene and render.use_placeholder)
+                   placeholders=by_scene and render.use_placeholder,
+                   pixel_scale=render.resolution_percentage / 100.0)
 
     @property
     def enabled(self):
@@ -170,7 +174,7 @@ def frame_inputs(p, settings, warnings=None, descriptor=None, matrices=None):
         def descriptor():
             return descriptor_frames.compute(p, settings.descriptor, backend='NUMPY')
     return FrameInputs(normal=p.normal, depth=p.depth, luminance=display, color=display,
-                       descriptor=descriptor, anchor=anchor)
+                       descriptor=descriptor, anchor=anchor, pixel_scale=settings.pixel_scale)
 
 
 def draw(inputs, settings, progress=None):

@@ -44,6 +44,7 @@ __all__ = [
     "MAX_ITERATIONS",
     "diffusion_sigma",
     "iterations_for_scale",
+    "rescaled_iterations",
     "tensor_from_gradient",
     "principal",
     "shape_index",
@@ -335,6 +336,18 @@ def diffusion_sigma(iterations, step=0.25):
     ``t = step * iterations`` blurs by a Gaussian of standard deviation
     ``sqrt(2 t)`` px per axis."""
     return float(np.sqrt(2.0 * step * max(float(iterations), 0.0)))
+
+
+def rescaled_iterations(iterations, ratio, *, max_iterations=MAX_ITERATIONS):
+    """The diffusion steps that reach as far, on a frame ``ratio`` times as
+    large, as ``iterations`` steps do on the original: ``round(iterations *
+    ratio^2)`` (the reach grows as the square root of the steps; see
+    :func:`diffusion_sigma`), at most ``max_iterations``. A 50 % preview gets
+    a quarter of the steps and shows the same features, only smaller."""
+    ratio = float(ratio)
+    if not np.isfinite(ratio) or ratio <= 0:
+        raise ValueError(f"ratio must be finite and > 0; got {ratio!r}")
+    return int(min(max_iterations, max(0, round(int(iterations) * ratio * ratio))))
 
 
 def iterations_for_scale(scale, height, *, step=0.25, max_iterations=MAX_ITERATIONS):

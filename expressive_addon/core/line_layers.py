@@ -174,17 +174,19 @@ class LayerSpec:
             bad("extra", "must be a mapping of brush keywords")
         return self
 
-    def effective_iterations(self, height):
+    def effective_iterations(self, height, pixel_scale=1.0):
         """Diffusion steps of this layer on a frame ``height`` px high:
         ``scale`` as a fraction of the height when it is set (see
-        :func:`descriptor.iterations_for_scale`), else ``iterations`` when it
-        is > 0, else the kind's :data:`DEFAULT_SCALE` (luminance edges: 0.6 %
-        of the height, which turns fur, grain and sensor noise of
-        photographs into clean drawings at any resolution)."""
+        :func:`descriptor.iterations_for_scale`), else ``iterations`` (steps
+        at 100 %, times ``pixel_scale`` squared: the diffusion's reach grows as
+        the square root of the steps) when it is > 0, else the kind's
+        :data:`DEFAULT_SCALE` (luminance edges: 0.6 % of the height, which
+        turns fur, grain and sensor noise of photographs into clean drawings
+        at any resolution)."""
         scale = self.scale
         if scale is None:
             if self.iterations > 0:
-                return int(self.iterations)
+                return descriptor.rescaled_iterations(self.iterations, pixel_scale)
             scale = DEFAULT_SCALE.get(self.kind, 0.0)
         return descriptor.iterations_for_scale(scale, int(height))
 
@@ -207,6 +209,11 @@ class FrameInputs:
                 one (computed once, on first use, for ridges / valleys /
                 inflections)
     anchor      (H, W, D) coordinates for coherent noise (e.g. world position)
+    pixel_scale the size of this frame relative to the frame at 100 % (Blender's
+                resolution percentage / 100). The layers' sizes in pixels (brush
+                size, pencil softness, wobble, minimum length) and their diffusion
+                steps are defined at 100 % and follow it, so a 50 % preview shows
+                the same lines as the final frame, only smaller.
     """
 
     normal: np.ndarray = None
@@ -216,6 +223,7 @@ class FrameInputs:
     descriptor: object = None
     anchor: np.ndarray = None
     video: bool = False
+    pixel_scale: float = 1.0
 
     def get_descriptor(self):
         if callable(self.descriptor):
@@ -260,7 +268,7 @@ def _check_inputs(spec, inp):
 
 def _feature(spec, inp):
     kind = spec.kind
-    iterations = spec.effective_iterations(inp.shape[0])
+    iterations = spec.effective_iterations(inp.shape[0], inp.pixel_scale)
     if kind == "contour":
         h, theta = lines.features("contour", depth=inp.depth, iterations=iterations)
         d = np.asarray(inp.depth, _F32)
@@ -291,7 +299,7 @@ def profiles_of(spec, inp):
     ref = spec.reference_height
     keep = lines.hysteresis(p, float(spec.threshold) * ref,
                             max(float(spec.strong), float(spec.threshold)) * ref,
-                            min_length=float(spec.min_length))
+                            min_length=float(spec.min_length) * _pixel_scale(inp))
     drop = p.valid & ~keep
     if drop.any():
         for a in (p.offset, p.height, p.curvature):
@@ -315,15 +323,16 @@ def render_layer(spec, inp, *, footprint_image=None):
                          f"{W}x{H} image")
     p = profiles_of(spec, inp)
     ref = spec.reference_height
+    px = _pixel_scale(inp)
     fp = spec.footprint
     if fp not in brushes.FOOTPRINTS:
         if footprint_image is None:
             raise ValueError(f"layer {spec.name!r}: footprint {fp!r} is not one of "
                              f"{', '.join(brushes.FOOTPRINTS)} and no image was given for it")
         fp = footprint_image
-    kw = dict(footprint=fp, size=float(spec.size), anchor=inp.anchor,
+    kw = dict(footprint=fp, size=float(spec.size) * px, anchor=inp.anchor,
               paper=float(spec.paper), interruptions=float(spec.interruptions),
-              color_jitter=float(spec.color_jitter), wobble=float(spec.wobble),
+              color_jitter=float(spec.color_jitter), wobble=float(spec.wobble) * px,
               wobble_rotation=float(spec.wobble_rotation),
               noise_scale=float(spec.noise_scale), seed=int(spec.seed),
               min_height=float(spec.threshold) * ref)
@@ -332,7 +341,7 @@ def render_layer(spec, inp, *, footprint_image=None):
     if spec.mode == "ink":
         kw["ink_width"] = float(spec.ink_width)
     elif spec.mode == "pencil":
-        kw.update(height_scale=ref, pencil_sigma=float(spec.pencil_sigma))
+        kw.update(height_scale=ref, pencil_sigma=float(spec.pencil_sigma) * px)
     if spec.color_source == "RAMP":
         kw.update(ramp=np.array([spec.ramp_low, spec.ramp_high], _F32),
                   ramp_range=(float(spec.threshold) * ref, ref))
@@ -345,6 +354,13 @@ def render_layer(spec, inp, *, footprint_image=None):
     if spec.opacity < 1:
         out *= _F32(spec.opacity)
     return out
+
+
+def _pixel_scale(inp):
+    s = float(inp.pixel_scale)
+    if not (np.isfinite(s) and s > 0):
+        raise ValueError(f"pixel_scale must be finite and > 0; got {inp.pixel_scale!r}")
+    return s
 
 
 def render_layers(specs, inp, *, footprint=None, progress=None):

@@ -138,7 +138,7 @@ def check_page(gallery_dir, profile_dir, timeout=120):
 def test_contact_sheet_shows_every_image_in_chromium(tmp_path):
     out, blends = tmp_path / "out", tmp_path / "blends"
     written = render_gallery.main(["--out", str(out), "--blend-dir", str(blends),
-                                   "--percentage", "10", "--samples", "1", "--only", "wavy",
+                                   "--percentage", "25", "--samples", "1", "--only", "wavy",
                                    "--style-engines", ""])
     pngs = sorted(os.path.relpath(f, out) for f in written if f.endswith(".png"))
     assert len(pngs) >= 6, pngs

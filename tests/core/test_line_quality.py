@@ -220,3 +220,28 @@ def test_smooth_skeleton_keeps_straight_lines_and_flattens_a_staircase():
     rows = np.arange(20)[:, None]
     y_sk = lambda pr: (rows - pr.offset)[10, 4:36]        # skeleton row of the middle pixels
     assert np.ptp(y_sk(s)) < 0.5 * np.ptp(y_sk(st))
+
+
+# ---------------------------------------------------------------------------
+# resolution independence: sizes are defined at 100 % and follow the frame
+
+
+def test_half_resolution_shows_the_same_lines_only_smaller():
+    full_n, half_n = 160, 80
+    nrm, depth = noisy_sphere(n=full_n, radius=60.0, amp=0.0)
+    nrm_h, depth_h = noisy_sphere(n=half_n, radius=30.0, amp=0.0)
+    spec = LayerSpec(kind="contour", size=4.0, iterations=8, min_length=16)
+    full = render_layer(spec, FrameInputs(normal=nrm, depth=depth))[..., 3]
+    half = render_layer(spec, FrameInputs(normal=nrm_h, depth=depth_h, pixel_scale=0.5))[..., 3]
+    up = np.repeat(np.repeat(half, 2, 0), 2, 1)
+    a, b = full > 0.5, up > 0.5
+    iou = (a & b).sum() / (a | b).sum()
+    assert iou > 0.6
+    # the same amount of ink per unit area: half the width on half the length
+    assert abs(half.sum() * 4 - full.sum()) < 0.15 * full.sum()
+    # without the pixel scale, the half frame's line is twice as thick
+    thick = render_layer(spec, FrameInputs(normal=nrm_h, depth=depth_h))[..., 3]
+    assert thick.sum() > 1.6 * half.sum()
+    assert LayerSpec(iterations=8).effective_iterations(80, 0.5) == 2
+    assert LayerSpec(scale=0.01).effective_iterations(200) == 8
+    assert LayerSpec(kind="luminance_edge").effective_iterations(1000) == 72
