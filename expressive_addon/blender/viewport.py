@@ -663,7 +663,7 @@ def _arm():
     if _state["timer"] or bpy.app.background:
         return
     _state["timer"] = True
-    bpy.app.timers.register(_timer, first_interval=FIRST_DELAY_S)
+    bpy.app.timers.register(_timer, first_interval=FIRST_DELAY_S, persistent=True)
 
 
 @bpy.app.handlers.persistent
@@ -710,8 +710,9 @@ def _on_load_pre(*_args):
 def reset():
     """Forget views, the kept camera copy and the last report (new file, tests)."""
     _kept.clear()
+    # The timer is persistent (kept across file loads); ask rather than assume.
     _state.update(views={}, owner=None, dirty=False, rendering=False, last=None, next_at=0.0,
-                  problem="", settings=None)
+                  problem="", settings=None, timer=bpy.app.timers.is_registered(_timer))
 
 
 HANDLERS = (("depsgraph_update_post", _on_depsgraph_update),
