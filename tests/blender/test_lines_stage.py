@@ -60,8 +60,10 @@ def test_render_lines_draws_the_sphere_silhouette(lines_scene, tmp_path):
     assert np.abs(r - RADIUS).max() < 2.0
     # The whole circle: every 10-degree sector has line pixels.
     assert len(np.unique(np.floor((ang + np.pi) / (np.pi / 18)))) == 36
-    # Black ink, opaque where drawn; the composite is the render with the line over it.
-    on = layer[..., 3] > 0.99
+    # Black ink, opaque where drawn (its anti-aliased edges aside); the composite is the
+    # render with the line over it.
+    on = layer[..., 3] >= 254.5 / 255
+    assert on.sum() > 0.3 * r.size
     assert np.allclose(layer[on, :3], 0, atol=1 / 255)
     comp = read(str(out / "lines.0001.png"))
     assert np.allclose(comp[..., 3], 1) and np.allclose(comp[on, :3], 0, atol=1 / 255)
@@ -243,6 +245,7 @@ st.output_dir = {out!r}
 st.frames = 'RANGE'
 scene.frame_start, scene.frame_end = {a}, {b}
 bpy.ops.expressive.line_layer_add(kind='contour')
+st.line_layers[0].size = 10.0              # sizes are at 100 %: 2 px at 20 %
 bpy.ops.expressive.line_layer_add(kind='ridge')
 st.line_layers[1].interruptions = 0.5
 assert bpy.ops.expressive.render_lines() == {{'FINISHED'}}
