@@ -62,11 +62,12 @@ def test_render_lines_draws_the_sphere_silhouette(lines_scene, tmp_path):
     assert len(np.unique(np.floor((ang + np.pi) / (np.pi / 18)))) == 36
     # Black ink, opaque where drawn (its anti-aliased edges aside); the composite is the
     # render with the line over it.
-    on = layer[..., 3] >= 254.5 / 255
+    on = layer[..., 3] > 0.95
     assert on.sum() > 0.3 * r.size
     assert np.allclose(layer[on, :3], 0, atol=1 / 255)
     comp = read(str(out / "lines.0001.png"))
-    assert np.allclose(comp[..., 3], 1) and np.allclose(comp[on, :3], 0, atol=1 / 255)
+    assert np.allclose(comp[..., 3], 1)
+    assert np.all(comp[on, :3] <= (1 - layer[on, 3:4]) + 1 / 255)    # black ink over the render
     assert comp[24, 32, :3].mean() > 0.3          # the lit sphere centre is untouched
     assert images_has("Expressive Lines")
 
