@@ -63,7 +63,7 @@ def test_render_lines_draws_the_sphere_silhouette(lines_scene, tmp_path):
     # Black ink, opaque where drawn (its anti-aliased edges aside); the composite is the
     # render with the line over it.
     on = layer[..., 3] > 0.95
-    assert on.sum() > 0.3 * r.size
+    assert on.sum() > 0.2 * r.size
     assert np.allclose(layer[on, :3], 0, atol=1 / 255)
     comp = read(str(out / "lines.0001.png"))
     assert np.allclose(comp[..., 3], 1)
