@@ -60,6 +60,7 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
+from ..core import descriptor as core_descriptor
 from . import compat, descriptor_backend, descriptor_frames, images, node_builder, passes, raster
 
 __all__ = ["ViewInfo", "Report", "refresh_view", "view_camera", "view_scale",
@@ -193,9 +194,11 @@ def scaled_iterations(iterations, scale):
 
     The explicit diffusion spreads the gradient over about ``sqrt(2 * steps *
     step_size)`` pixels; the same reach in render pixels is ``s`` times as many
-    view pixels, hence ``s**2`` times the steps.
+    view pixels, hence ``s**2`` times the steps (the one rule of
+    :func:`core.descriptor.rescaled_iterations`, which the resolution
+    percentage follows too).
     """
-    return max(0, int(round(int(iterations) * float(scale) ** 2)))
+    return core_descriptor.rescaled_iterations(iterations, scale)
 
 
 def _render_size(scene):
@@ -260,7 +263,8 @@ def refresh_view(scene, depsgraph, view_matrix, projection_matrix, width, height
     s = view_scale(h, rh, camera_frame_px)
     settings = descriptor_frames.DescriptorSettings.from_scene(scene) if st is not None \
         else descriptor_frames.DescriptorSettings()
-    iters = scaled_iterations(settings.iterations, s)
+    # the render's own steps (its relative scale, or its steps at its percentage), then the view's
+    iters = scaled_iterations(settings.iterations_for(rh), s)
     try:
         cam = view_camera(view_matrix, projection_matrix, w, h)
         p = raster.raster_view(depsgraph, cam, engine=engine)
