@@ -232,7 +232,9 @@ def load_frame(args, frame):
 def _default_layers(args):
     if args.depth or args.passes:
         return [LayerSpec(name="Contours", kind="contour", size=2.0)]
-    return [LayerSpec(name="Edges", kind="luminance_edge", mode="pencil", size=2.0)]
+    # strong 0.8: a pencil line is drawn only where it gets dark somewhere, so texture that
+    # stays faint (fur, grain) leaves no specks on photographs
+    return [LayerSpec(name="Edges", kind="luminance_edge", mode="pencil", size=2.0, strong=0.8)]
 
 
 def _check_layers(specs, args):
