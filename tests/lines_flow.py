@@ -1,6 +1,7 @@
 """Pure-NumPy helpers for the temporal-coherence test of the lines and for
-``benchmarks/lines.py``: motion-vector warping, the residual between two line
-images, and our line layers from a frame's passes through the public core API.
+``benchmarks/lines.py``: our line layers from a frame's passes through the
+public core API. The motion-vector warp, the residual and the chamfer
+distance are in :mod:`expressive_addon.core.line_metrics`.
 
 No bpy here: the Blender side (rendering the passes, the Vector pass and
 Freestyle) lives in ``tests/blender/test_lines_coherence.py`` and the benchmark.
@@ -25,81 +26,6 @@ from __future__ import annotations
 import numpy as np
 
 _F32 = np.float32
-
-
-# ---------------------------------------------------------------------------
-# warping
-
-
-def bilinear(image, rows, cols):
-    """``image`` ((H, W) or (H, W, C)) sampled bilinearly at float ``rows``,
-    ``cols`` ((H', W')), edge-clamped. Integer coordinates read exact pixels."""
-    img = np.asarray(image, _F32)
-    H, W = img.shape[:2]
-    r = np.clip(np.asarray(rows, np.float64), 0, H - 1)
-    c = np.clip(np.asarray(cols, np.float64), 0, W - 1)
-    r0 = np.minimum(np.floor(r).astype(np.intp), max(H - 2, 0))
-    c0 = np.minimum(np.floor(c).astype(np.intp), max(W - 2, 0))
-    r1 = np.minimum(r0 + 1, H - 1)
-    c1 = np.minimum(c0 + 1, W - 1)
-    fr = (r - r0).astype(_F32)
-    fc = (c - c0).astype(_F32)
-    if img.ndim == 3:
-        fr, fc = fr[..., None], fc[..., None]
-    top = img[r0, c0] * (1 - fc) + img[r0, c1] * fc
-    bot = img[r1, c0] * (1 - fc) + img[r1, c1] * fc
-    return (top * (1 - fr) + bot * fr).astype(_F32)
-
-
-def backward_warp(image, dcol, drow):
-    """Backward warp: ``out[r, c] = image(r + drow[r, c], c + dcol[r, c])``.
-
-    ``dcol``, ``drow`` ((H, W), or scalars) give, at every pixel of the
-    *target* frame, the offset to where its content is in ``image``."""
-    img = np.asarray(image, _F32)
-    H, W = img.shape[:2]
-    rows, cols = np.mgrid[0:H, 0:W].astype(np.float64)
-    return bilinear(img, rows + np.asarray(drow, np.float64), cols + np.asarray(dcol, np.float64))
-
-
-def source_offsets(vector):
-    """(dcol, drow) for :func:`backward_warp` from the Vector pass ((H, W, 4)
-    or (H, W, 2), rows top-down) of the frame warped *onto*: the previous
-    frame's content at a pixel is at ``+X`` columns and ``-Y`` rows (Y is up)."""
-    v = np.asarray(vector, _F32)
-    if v.ndim != 3 or v.shape[2] < 2:
-        raise ValueError(f"vector must have shape (H, W, 2 or 4); got {v.shape}")
-    v = np.where(np.isfinite(v[..., :2]), v[..., :2], 0)
-    return v[..., 0], -v[..., 1]
-
-
-def warp_previous(image_prev, vector_next):
-    """Frame t (``image_prev``) warped onto frame t+1 with frame t+1's Vector pass."""
-    dcol, drow = source_offsets(vector_next)
-    return backward_warp(image_prev, dcol, drow)
-
-
-# ---------------------------------------------------------------------------
-# residual
-
-
-def residual(predicted, target):
-    """Normalised L1 residual of two line images (alpha or coverage in [0, 1]):
-
-        sum |predicted - target| / sum (predicted + target)
-
-    in [0, 1]: 0 when they are equal, 1 when the lines do not overlap at all;
-    for binary masks it is 1 - Dice overlap. It counts a line pixel that moved
-    as one miss where it was and one where it is, relative to how much line
-    there is, so it does not depend on line length or image size."""
-    p = np.asarray(predicted, np.float64)
-    t = np.asarray(target, np.float64)
-    if p.shape != t.shape:
-        raise ValueError(f"shapes differ: {p.shape} and {t.shape}")
-    den = float(np.sum(p) + np.sum(t))
-    if den <= 0:
-        raise ValueError("both line images are empty: the residual is undefined")
-    return float(np.sum(np.abs(p - t)) / den)
 
 
 # ---------------------------------------------------------------------------
@@ -197,50 +123,3 @@ def our_lines(normal, depth, *, ridges=True, ridge_scale=None, descriptor_iterat
         out = over(parts["contour"], parts["ridge"])
     return out.astype(_F32), parts, ridge_scale
 
-def nearest_distance(points_from, points_to, chunk=2048):
-    """For each (row, col) in ``points_from`` ((N, 2)), the Euclidean distance
-    to the nearest point of ``points_to`` ((M, 2)); brute force in chunks
-    (the images here are small)."""
-    a = np.asarray(points_from, np.float32)
-    b = np.asarray(points_to, np.float32)
-    if len(b) == 0:
-        return np.full(len(a), np.inf, np.float32)
-    out = np.empty(len(a), np.float32)
-    b2 = (b * b).sum(1)
-    for i in range(0, len(a), chunk):
-        x = a[i:i + chunk]
-        d2 = (x * x).sum(1)[:, None] + b2[None, :] - 2 * x @ b.T
-        out[i:i + chunk] = np.sqrt(np.maximum(d2.min(1), 0))
-    return out
-
-
-def chamfer(predicted, target, threshold=0.5):
-    """Symmetric mean chamfer distance in pixels between the line pixels
-    (alpha > ``threshold``) of two line images: the mean, over the line pixels
-    of each image, of the distance to the nearest line pixel of the other,
-    averaged over both directions. Unlike :func:`residual` it hardly depends
-    on line width: lines one pixel apart give about 1 whatever their width."""
-    pa = np.argwhere(np.asarray(predicted) > threshold)
-    pb = np.argwhere(np.asarray(target) > threshold)
-    if len(pa) == 0 or len(pb) == 0:
-        raise ValueError("a line image has no line pixels: the chamfer distance is undefined")
-    return float(0.5 * (nearest_distance(pa, pb).mean() + nearest_distance(pb, pa).mean()))
-
-
-def dilate(mask, radius):
-    """Binary dilation of ``mask`` by a (2 radius + 1)^2 square."""
-    m = np.asarray(mask, bool)
-    H, W = m.shape
-    p = np.pad(m, radius)
-    out = np.zeros_like(m)
-    for dr in range(2 * radius + 1):
-        for dc in range(2 * radius + 1):
-            out |= p[dr:dr + H, dc:dc + W]
-    return out
-
-
-def moving_region(vector, radius=3, min_motion=0.05):
-    """Pixels whose Vector pass (X, Y) moves by more than ``min_motion``
-    pixels, dilated by ``radius``: the moving objects and their outlines."""
-    v = np.nan_to_num(np.asarray(vector, np.float32)[..., :2])
-    return dilate(np.hypot(v[..., 0], v[..., 1]) > min_motion, radius)

@@ -41,6 +41,19 @@ def single_pixel_profile(n, direction):
                     step=np.ones((n, n), np.float32), direction=dirs, valid=valid)
 
 
+def assert_thin_lines_on_the_rings(a, r, tol):
+    """``a`` > 0 draws the three rings of :func:`wavy`: three crossings at most
+    2 px wide along each ray (diagonally too: a ray may pass between staircase
+    steps), every line pixel within ``tol`` px of a ring."""
+    for ray in (a[int(C), int(C) + 8:], a[int(C) + 8:, int(C)], a[int(C), :int(C) - 8]):
+        widths = runs(ray > 0)
+        assert len(widths) == 3 and widths.max() <= 2
+    assert runs(np.diagonal(a)[int(C) + 8:] > 0).max() <= 2
+    rings = np.array([24.78, 50.04, 75.23])
+    on = (a > 0) & (r > 8) & (r < 88)
+    assert np.min(np.abs(r[on][:, None] - rings[None]), 1).max() < tol
+
+
 def test_ink_is_crisp_and_thin():
     h, d, _, r = wavy()
     p = extract_profiles(h, d)
@@ -51,14 +64,7 @@ def test_ink_is_crisp_and_thin():
     assert a.max() > 0.95 * band_coverage(0.0, 1.0)     # a 1 px line seen through the filter
     assert ((a > 0.1) & (a < 0.9)).sum() > 0.3 * (a > 0.1).sum()
     assert np.allclose(out[..., :3], 0)                  # black ink
-    a = (a > 0.5).astype(np.float32)
-    for ray in (a[int(C), int(C) + 8:], a[int(C) + 8:, int(C)], a[int(C), :int(C) - 8]):
-        widths = runs(ray > 0)
-        assert len(widths) == 3 and widths.max() <= 2
-    assert runs(np.diagonal(a)[int(C) + 8:] > 0).max() <= 2
-    rings = np.array([24.78, 50.04, 75.23])
-    on = (a > 0) & (r > 8) & (r < 88)
-    assert np.min(np.abs(r[on][:, None] - rings[None]), 1).max() < 1.0
+    assert_thin_lines_on_the_rings((a > 0.5).astype(np.float32), r, tol=1.0)
 
 
 def test_ink_point_sampled_is_binary_and_thin():
@@ -69,15 +75,7 @@ def test_ink_point_sampled_is_binary_and_thin():
     a = out[..., 3]
     assert set(np.unique(a).tolist()) <= {0.0, 1.0}
     assert np.allclose(out[..., :3], 0)                  # black ink
-    for ray in (a[int(C), int(C) + 8:], a[int(C) + 8:, int(C)], a[int(C), :int(C) - 8]):
-        widths = runs(ray > 0)
-        assert len(widths) == 3 and widths.max() <= 2
-    # Across the rings diagonally too (a ray may pass between staircase steps).
-    assert runs(np.diagonal(a)[int(C) + 8:] > 0).max() <= 2
-    # Lines lie on the rings.
-    rings = np.array([24.78, 50.04, 75.23])
-    on = (a > 0) & (r > 8) & (r < 88)
-    assert np.min(np.abs(r[on][:, None] - rings[None]), 1).max() < 1.5
+    assert_thin_lines_on_the_rings(a, r, tol=1.5)
 
 
 def test_pencil_fades_with_profile_height():
