@@ -25,7 +25,6 @@ line set (silhouettes, borders, creases; 3-pixel black lines) rendered as its
 own pass in the same render.
 """
 
-import os
 
 import numpy as np
 import pytest
@@ -35,7 +34,8 @@ bpy = pytest.importorskip("bpy")
 import lines_flow as lf  # noqa: E402
 from bpy_scenes import add_camera, reset  # noqa: E402
 from demo_blend import build_demos as bd  # noqa: E402
-from expressive_addon.blender import compat, exr, passes  # noqa: E402
+from demo_blend import render_gallery  # noqa: E402
+from expressive_addon.blender import compat  # noqa: E402
 from expressive_addon.core import line_metrics as lm  # noqa: E402
 
 SIZE = (320, 240)
@@ -47,63 +47,15 @@ def freestyle_available():
     return bool(getattr(bpy.app.build_options, "freestyle", False))
 
 
-def ensure_line_styles(view_layer):
-    """Give every Freestyle line set a line style: the default line set of a
-    factory-settings scene has none (4.5 then raises in the stroke shaders,
-    5.2 renders "strokes set empty"), so Freestyle would draw nothing."""
-    for ls in view_layer.freestyle_settings.linesets:
-        if ls.linestyle is None:
-            ls.linestyle = bpy.data.linestyles.new("LineStyle")
-    if not len(view_layer.freestyle_settings.linesets):
-        view_layer.freestyle_settings.linesets.new("LineSet").linestyle = \
-            bpy.data.linestyles.new("LineStyle")
-
-
 def render_frame(scene, frame, folder, *, freestyle=False, size=SIZE, samples=SAMPLES):
     """Render ``frame`` of ``scene`` from a temporary copy with Cycles into one
     multilayer EXR (Combined, Normal, Depth, Vector, and Freestyle as its own
-    pass when asked). Returns (Passes, vector (H, W, 4), freestyle alpha or None)."""
-    scene.frame_set(frame)
-    tmp = scene.copy()
-    tmp.name = "~lines_coherence"
-    try:
-        r = tmp.render
-        r.engine = compat.CYCLES
-        r.resolution_x, r.resolution_y = size
-        r.resolution_percentage = 100
-        r.use_motion_blur = False          # Cycles writes no Vector pass with motion blur
-        r.use_compositing = False
-        r.use_sequencer = False
-        r.use_file_extension = True
-        compat.set_multilayer_exr(r.image_settings)
-        tmp.cycles.samples = samples
-        tmp.cycles.use_adaptive_sampling = False
-        tmp.cycles.use_denoising = False
-        tmp.frame_current = frame
-        vl = tmp.view_layers[0]
-        for other in tmp.view_layers:
-            other.use = other == vl
-        vl.use_pass_combined = vl.use_pass_normal = vl.use_pass_z = True
-        vl.use_pass_vector = True
-        r.use_freestyle = bool(freestyle)
-        if freestyle:
-            vl.freestyle_settings.as_render_pass = True
-            ensure_line_styles(vl)
-        r.filepath = os.path.join(str(folder), "frame_%04d.exr" % frame)
-        bpy.ops.render.render(write_still=True, scene=tmp.name, layer=vl.name)
-        channels, _ = exr.read_channels(r.filepath)
-        p = passes.from_render_file(r.filepath, tmp, frame)
-        key = vl.name + ".Vector."
-        if key + "X" not in channels:
-            raise RuntimeError("no Vector pass in the render (channels: %s)" % sorted(channels))
-        vector = np.stack([channels[key + c] for c in "XYZW"], axis=2)
-        fs = channels.get(vl.name + ".Freestyle.A") if freestyle else None
-        if freestyle and fs is None:
-            raise RuntimeError("Freestyle was on but the render has no Freestyle pass "
-                               "(channels: %s)" % sorted(channels))
-    finally:
-        bpy.data.scenes.remove(tmp)
-    return p, vector, fs
+    pass when asked), as the gallery and ``benchmarks/line_quality.py`` do.
+    Returns (Passes, vector (H, W, 4), freestyle alpha or None)."""
+    p, vector, fs = render_gallery.render_with_freestyle(
+        scene, frame, folder, resolution=size, percentage=100, samples=samples,
+        freestyle=freestyle)
+    return p, vector, None if fs is None else fs[..., 3]
 
 
 @pytest.fixture(scope="module")
