@@ -479,8 +479,8 @@ def main(argv=None):
     ap.add_argument("--blend-dir", default=build_demos.DEMO_DIR,
                     help="where the demo .blend files are built")
     ap.add_argument("--percentage", type=int, default=None,
-                    help="resolution percentage (default %d %% of 640x480; the scan: 100 %% of "
-                         "960x720)" % DEFAULT_PERCENTAGE)
+                    help=f"resolution percentage (default {DEFAULT_PERCENTAGE} %% of 640x480; "
+                         "the scan: 100 %% of 960x720)")      # argparse formats %% itself
     ap.add_argument("--samples", type=int, default=16)
     ap.add_argument("--engine", default="CYCLES", choices=["CYCLES", "EEVEE"])
     ap.add_argument("--only", default="", help="comma-separated scene names")
