@@ -117,9 +117,10 @@ def descriptor_views(name, p, scene, frame, out_dir, percentage, samples, engine
 #: Scenes whose first frame is also shown in every shading style.
 STYLED = ("relief", "turntable")
 
-_INK = dict(mode="ink", size=2.5, footprint="soft", ink_width=2.0, height_scale=0.15,
+# Sizes are in pixels at 100 % (the gallery renders at 75 %: 2.5 px lines there).
+_INK = dict(mode="ink", size=3.3, footprint="soft", ink_width=2.0, height_scale=0.15,
             threshold=0.5)
-_PENCIL = dict(mode="pencil", size=2.5, pencil_sigma=1.0, height_scale=0.2, threshold=0.35)
+_PENCIL = dict(mode="pencil", size=3.3, pencil_sigma=1.3, height_scale=0.2, threshold=0.35)
 
 #: Line styles per scene: (style name, background, layers bottom to top).
 LINE_STYLES = {
@@ -132,18 +133,18 @@ LINE_STYLES = {
                       interruptions=0.3, **_PENCIL),
             LayerSpec(name="ridges", kind="ridge", color=(0.35, 0.18, 0.05), paper=0.4,
                       interruptions=0.3, **_PENCIL),
-            LayerSpec(name="contours", kind="contour", mode="ink", size=2.0,
+            LayerSpec(name="contours", kind="contour", mode="ink", size=2.7,
                       color=(0.1, 0.1, 0.1))]),
     ],
     "wavy": [("ridges", "PAPER", [
-        LayerSpec(name="ridges", kind="ridge", mode="pencil", size=3.0, color=(0.1, 0.1, 0.1))])],
+        LayerSpec(name="ridges", kind="ridge", mode="pencil", size=4.0, color=(0.1, 0.1, 0.1))])],
     "turntable": [("contours_ridges", "RENDER", [
         LayerSpec(name="ridges", kind="ridge", color=(0.3, 0.12, 0.02), **_PENCIL),
-        LayerSpec(name="contours", kind="contour", size=2.5, footprint="soft", ink_width=2.0,
+        LayerSpec(name="contours", kind="contour", size=3.3, footprint="soft", ink_width=2.0,
                   color=(0.0, 0.0, 0.0))])],
     "deforming": [("contours_ridges", "RENDER", [
         LayerSpec(name="ridges", kind="ridge", color=(0.3, 0.12, 0.02), **_PENCIL),
-        LayerSpec(name="contours", kind="contour", size=2.5, footprint="soft", ink_width=2.0,
+        LayerSpec(name="contours", kind="contour", size=3.3, footprint="soft", ink_width=2.0,
                   color=(0.0, 0.0, 0.0))])],
 }
 
