@@ -35,11 +35,19 @@ position is used: the noise then follows the lines' positions in the frame,
 but not the surface. Every noise is a pure function of the coordinates and
 ``seed``, and every amount at 0 leaves the image unchanged, bit for bit.
 
+Anti-aliasing (default, 'disk' footprint): coverage is analytic, the
+distance of each output pixel to the brush through a 2 px tent filter
+(:func:`band_coverage`); ink brushes sit on the sub-pixel skeleton point and
+are combined by maximum (see :func:`render`).
+
 Speed (``benchmarks/lines_core.py``): only the pixels whose weight is over
 1e-3 are visited. Each footprint offset splats, with one scatter per
 accumulated plane into a padded accumulator (no bounds tests), only the
-pixels whose footprint can reach it (pixels sorted by scale, so these are a
-prefix); the 'disk' is not evaluated at all except on its rim. With one
+pixels whose footprint can reach it (pixels sorted by reach, so these are a
+prefix). Anti-aliased disks evaluate their coverage at every (pixel, offset)
+pair they reach: a 1080p ink layer with a 10 px disk renders in 70-120 ms;
+the point-sampled 'disk' (``antialias=False``) is not evaluated at all
+except on its rim. With one
 colour only alpha is accumulated and RGB = colour * alpha (within a float32
 rounding of the per-pixel sum); noise, paper and tone mapping touch only
 the pixels that were drawn. Single-threaded.

@@ -11,7 +11,11 @@ direction field theta (eq. 7.1): ``S = {s : dh/dtheta = 0, d2h/dtheta2 < 0}``.
    pixel, stops before singularities, fits a cubic by least squares and keeps
    the maximum: the pixel's *profile* (distance to the skeleton, height and
    curvature of the detail), the message the implicit brushes of
-   :mod:`expressive_addon.core.brushes` stylise.
+   :mod:`expressive_addon.core.brushes` stylise;
+4. :func:`hysteresis` keeps the lines worth drawing (strong somewhere, long
+   enough: no specks) and :func:`smooth_skeleton` lets neighbouring pixels
+   agree on a line's sub-pixel position (the staircase of point-sampled
+   passes halves).
 
 Conventions (see :mod:`expressive_addon.core`): row 0 is the top of the image;
 image-plane vectors are (x, y) with x = column and y *up* (= -row); depth is
