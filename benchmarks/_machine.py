@@ -45,3 +45,12 @@ def quiet_stdout(enabled=True):
         os.dup2(saved, 1)
         os.close(saved)
         os.close(devnull)
+
+
+def parse_sizes(text):
+    """``"960x720,1920x1080"`` -> [(960, 720), (1920, 1080)]."""
+    out = []
+    for item in text.split(","):
+        w, h = item.lower().split("x")
+        out.append((int(w), int(h)))
+    return out

@@ -97,14 +97,6 @@ def quiet():
     return _machine.quiet_stdout(not VERBOSE)
 
 
-def parse_sizes(text):
-    out = []
-    for item in text.split(","):
-        w, h = item.lower().split("x")
-        out.append((int(w), int(h)))
-    return out
-
-
 # --------------------------------------------------------------------------
 # renders and our layers
 
@@ -295,7 +287,7 @@ def main(argv=None):
     ap.add_argument("--verbose", action="store_true", help="show Blender's render log")
     args = ap.parse_args(argv)
     VERBOSE = args.verbose
-    sizes = parse_sizes(args.sizes or ("960x720" if args.quick else "960x720,1920x1080"))
+    sizes = _machine.parse_sizes(args.sizes or ("960x720" if args.quick else "960x720,1920x1080"))
     frames = list(range(1, max(1, args.frames) + 1))
     if not bpy.app.build_options.freestyle:
         sys.exit("this bpy module is built without Freestyle: nothing to compare against")

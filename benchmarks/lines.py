@@ -49,7 +49,7 @@ import sys
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-for p in (ROOT, os.path.join(ROOT, "tests")):
+for p in (ROOT, os.path.join(ROOT, "tests"), os.path.dirname(os.path.abspath(__file__))):
     if p not in sys.path:
         sys.path.insert(0, p)
 
@@ -57,6 +57,7 @@ import numpy as np  # noqa: E402
 
 import bpy  # noqa: E402
 
+import _machine  # noqa: E402
 import lines_flow as lf  # noqa: E402
 from demo_blend import build_demos as bd  # noqa: E402
 from expressive_addon.blender import compat, passes  # noqa: E402
@@ -228,14 +229,6 @@ def ours(frames, iterations, repeat):
 # --------------------------------------------------------------------------
 
 
-def parse_sizes(text):
-    out = []
-    for item in text.split(","):
-        w, h = item.lower().split("x")
-        out.append((int(w), int(h)))
-    return out
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true",
@@ -250,7 +243,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     repeat = args.repeat or (1 if args.quick else 5)
     fs_repeat = args.fs_repeat or (1 if args.quick else 3)
-    sizes = parse_sizes(args.sizes or ("1024x768" if args.quick else "1024x768,1920x1080"))
+    sizes = _machine.parse_sizes(args.sizes or ("1024x768" if args.quick else "1024x768,1920x1080"))
     tris = [int(t) for t in (args.triangles or ("10000,100000" if args.quick
                                                  else "10000,100000,1000000")).split(",")]
     iters = [int(i) for i in (args.iterations or ("0,10" if args.quick else "0,10,30")).split(",")]

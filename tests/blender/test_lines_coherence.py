@@ -79,22 +79,6 @@ def pairs():
 # the helpers themselves (no render)
 
 
-def test_backward_warp_is_exact_on_translations():
-    rng = np.random.default_rng(0)
-    img = rng.random((40, 50)).astype(np.float32)
-    # Integer shift: out[r, c] = img[r + 2, c - 3], exact inside.
-    out = lm.backward_warp(img, -3.0, 2.0)
-    assert np.array_equal(out[:-2, 3:], img[2:, :-3])
-    # Sub-pixel shift of a linear ramp: bilinear interpolation is exact on it.
-    rows, cols = np.mgrid[0:40, 0:50].astype(np.float32)
-    ramp = 0.3 * rows + 0.7 * cols
-    out = lm.backward_warp(ramp, 0.25, -0.5)
-    assert np.allclose(out[1:, :-1], (0.3 * (rows - 0.5) + 0.7 * (cols + 0.25))[1:, :-1], atol=1e-5)
-    # Zero vectors leave the image as it is (channels too).
-    rgba = rng.random((8, 9, 4)).astype(np.float32)
-    assert np.array_equal(lm.warp_previous(rgba, np.zeros((8, 9, 4))), rgba)
-
-
 def test_vector_convention_on_a_synthetic_move():
     """A square that moves 3 pixels right and 2 up from t to t+1 has, in
     frame t+1's Vector pass, X = -3 and Y = -2 (pos(t) - pos(t+1), y up):

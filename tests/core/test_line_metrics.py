@@ -193,6 +193,9 @@ def test_backward_warp_is_exact_on_translations():
     ramp = 0.3 * rows + 0.7 * cols
     out = lm.backward_warp(ramp, 0.25, -0.5)
     assert np.allclose(out[1:, :-1], (0.3 * (rows - 0.5) + 0.7 * (cols + 0.25))[1:, :-1], atol=1e-5)
+    # Zero vectors leave the image as it is (channels too).
+    rgba = rng.random((8, 9, 4)).astype(np.float32)
+    assert np.array_equal(lm.warp_previous(rgba, np.zeros((8, 9, 4))), rgba)
 
 
 def moving_square(n_frames=4, step=(2, -3)):
