@@ -99,24 +99,6 @@ def test_vector_convention_on_a_synthetic_move():
     assert not np.array_equal(lm.warp_previous(prev, -vec)[nxt > 0], nxt[nxt > 0])
 
 
-def test_residual_and_chamfer():
-    a = np.zeros((20, 20), np.float32)
-    a[:, 5] = 1
-    b = np.roll(a, 1, axis=1)
-    assert lm.residual(a, a) == 0 and lm.residual(a, b) == 1
-    assert lm.residual(a, 0.5 * a) == pytest.approx(0.5 / 1.5)
-    assert lm.chamfer(a, a) == 0 and lm.chamfer(a, b) == pytest.approx(1.0)
-    wide = a + np.roll(a, 1, axis=1)
-    assert lm.chamfer(wide, np.roll(wide, 1, axis=1)) == pytest.approx(0.5)
-    with pytest.raises(ValueError):
-        lm.residual(np.zeros((3, 3)), np.zeros((3, 3)))
-
-
-# --------------------------------------------------------------------------
-# the Vector pass, measured
-
-
-@pytest.mark.render
 def test_vector_pass_convention(tmp_path):
     """A cube moving 0.3 then 0.6 units right (and 0.15, 0.3 up) per frame
     under an orthographic camera (64 px over 3 units): frame 2's Vector pass

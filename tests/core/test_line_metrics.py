@@ -238,5 +238,7 @@ def test_residual_and_chamfer():
     assert lm.residual(a, a) == 0 and lm.residual(a, b) == 1
     assert lm.residual(a, 0.5 * a) == pytest.approx(0.5 / 1.5)
     assert lm.chamfer(a, a) == 0 and lm.chamfer(a, b) == pytest.approx(1.0)
+    wide = a + np.roll(a, 1, axis=1)
+    assert lm.chamfer(wide, np.roll(wide, 1, axis=1)) == pytest.approx(0.5)
     with pytest.raises(ValueError):
         lm.residual(np.zeros((3, 3)), np.zeros((3, 3)))
