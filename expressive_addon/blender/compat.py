@@ -335,3 +335,27 @@ def remove_handler_at_exit(handlers, fn):
 
     atexit.register(_remove)
     return _remove
+
+
+def add_handlers(handlers, exit_hooks):
+    """Append each ``(list_name, fn)`` of ``handlers`` to ``bpy.app.handlers.<list_name>``,
+    with its :func:`remove_handler_at_exit` hook appended to ``exit_hooks``."""
+    for list_name, fn in handlers:
+        lst = getattr(bpy.app.handlers, list_name)
+        lst.append(fn)
+        exit_hooks.append(remove_handler_at_exit(lst, fn))
+
+
+def remove_handlers(handlers, exit_hooks):
+    """Undo :func:`add_handlers`: remove every function of the same module and
+    name as one of ``handlers`` (also copies left by an earlier load of that
+    module) and unregister the ``exit_hooks``."""
+    import atexit
+    for list_name, fn in handlers:
+        lst = getattr(bpy.app.handlers, list_name)
+        key = (getattr(fn, "__module__", None), getattr(fn, "__name__", None))
+        for h in [h for h in lst
+                  if (getattr(h, "__module__", None), getattr(h, "__name__", None)) == key]:
+            lst.remove(h)
+    while exit_hooks:
+        atexit.unregister(exit_hooks.pop())

@@ -177,23 +177,13 @@ def handler_installed():
 
 def register():
     unregister()
-    for list_name, fn in HANDLERS:
-        lst = getattr(bpy.app.handlers, list_name)
-        lst.append(fn)
-        # bpy 4.5 as a module hangs at exit while a Python handler remains.
-        _exit_hooks.append(compat.remove_handler_at_exit(lst, fn))
+    compat.add_handlers(HANDLERS, _exit_hooks)
     if _any_scene_on() and not compat.gpu_is_initialised():
         start_gpu()
 
 
 def unregister():
     """Remove our handlers, also copies left by an earlier load of this module."""
-    import atexit
-    for list_name, fn in HANDLERS:
-        lst = getattr(bpy.app.handlers, list_name)
-        for h in [h for h in lst if _ours(h, fn.__name__)]:
-            lst.remove(h)
-    while _exit_hooks:
-        atexit.unregister(_exit_hooks.pop())
+    compat.remove_handlers(HANDLERS, _exit_hooks)
     _state.update(busy=False, problem="", frames=[])
     _state["reported"].clear()

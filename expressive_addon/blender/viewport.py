@@ -742,25 +742,14 @@ def on_toggle(settings, context=None):
 
 def register():
     unregister()
-    for list_name, fn in HANDLERS:
-        lst = getattr(bpy.app.handlers, list_name)
-        lst.append(fn)
-        # bpy 4.5 as a module hangs at exit while a Python handler remains.
-        _exit_hooks.append(compat.remove_handler_at_exit(lst, fn))
+    compat.add_handlers(HANDLERS, _exit_hooks)
     if not bpy.app.background:
         _draw_handle.append(bpy.types.SpaceView3D.draw_handler_add(
             _draw_callback, (), 'WINDOW', 'POST_PIXEL'))
 
 
 def unregister():
-    import atexit
-    for list_name, fn in HANDLERS:
-        lst = getattr(bpy.app.handlers, list_name)
-        for h in [h for h in lst if getattr(h, "__module__", None) == __name__
-                  and getattr(h, "__name__", None) == fn.__name__]:
-            lst.remove(h)
-    while _exit_hooks:
-        atexit.unregister(_exit_hooks.pop())
+    compat.remove_handlers(HANDLERS, _exit_hooks)
     while _draw_handle:
         bpy.types.SpaceView3D.draw_handler_remove(_draw_handle.pop(), 'WINDOW')
     if bpy.app.timers.is_registered(_timer):
