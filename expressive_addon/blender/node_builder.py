@@ -21,6 +21,33 @@ A definition is the source of truth of one group; the builder turns it into a
       "links": [["input.Colour", "mix.A"], ["mix.Result", "output.Shader"]]
     }
 
+Compositor groups live apart, in ``node_groups/compositor/``
+(:func:`load_definitions` ``("compositor")``). Besides ``nodes`` they may
+use ``ops``, a compact list of nodes for arithmetic-heavy graphs, each
+``[name, kind, arg, ...]`` (or with a trailing ``{"props": ..., "in":
+{socket: arg}}``)::
+
+    ["s", "math:MAXIMUM", "sep.Z", 0.01]     # ShaderNodeMath, operation MAXIMUM
+    ["g", "vmath:SCALE", "n", "k"]          # ShaderNodeVectorMath
+    ["e", "translate", "g", -1, 0]           # CompositorNodeTranslate (image, X, Y)
+    ["ws", "maprange:SMOOTHSTEP", "mag", "lo", "hi"]
+    ["xyz", "sep", "n"], ["v", "comb", "x", "y", 0], ["m", "mix:VECTOR", "t", "a", "b"]
+    ["step", "group:Expressive Diffusion Step (Compositor)", {"repeat": "steps",
+             "carry": {"Gradient": "Gradient"}, "in": {...}}]
+    ["n", "node:CompositorNodeRelativeToPixel", {"props": {...}, "in": {...}}]
+
+Positional args fill the node's available inputs in order; an arg is a
+number, a list (vector), ``"node"`` (its first available output),
+``"node.Socket"``, ``"input.Name"`` or ``"$param"`` (a build parameter).
+``outputs_from`` maps group outputs to args. A ``repeat`` op is made
+``params[repeat]`` times; each copy's ``carry`` outputs feed the next
+copy's inputs and later ops read the last copy (or, with no copy, what fed
+the first); ``$index`` is the copy's number from 1. Build parameters are
+stored on the tree (``expressive_params``), and a tree built with other
+parameters is rebuilt. ``blender_min`` / ``blender_max`` ([major, minor])
+pick the definition of a group for the running Blender line. An input
+key ending in ``?`` is set only where the node has that socket.
+
 A ``script`` key names an OSL source in ``node_groups/osl/``: the script node
 gets it as an INTERNAL text datablock, compiled at build time (its sockets
 come from the shader's parameters; see ``osl_support``).
@@ -41,7 +68,10 @@ import bpy
 DEFINITIONS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
     os.path.abspath(__file__)))), "node_groups")
 
+COMPOSITOR_DIR = os.path.join(DEFINITIONS_DIR, "compositor")
+
 VERSION_KEY = "expressive_version"
+PARAMS_KEY = "expressive_params"
 IMAGE_KEY = "expressive_image"
 NAME_KEY = "expressive_definition"
 
@@ -50,15 +80,24 @@ class DefinitionError(ValueError):
     """A node-group definition that cannot be built; says which group and what is wrong."""
 
 
-def definition_files():
-    return sorted(os.path.join(DEFINITIONS_DIR, f) for f in os.listdir(DEFINITIONS_DIR)
-                  if f.endswith(".json"))
+def definition_files(kind="shader"):
+    """The JSON files of the shader groups (``node_groups/``) or of the
+    compositor groups (``node_groups/compositor/``)."""
+    folder = COMPOSITOR_DIR if kind == "compositor" else DEFINITIONS_DIR
+    return sorted(os.path.join(folder, f) for f in os.listdir(folder) if f.endswith(".json"))
 
 
-def load_definitions():
-    """``{group name: definition dict}`` of every JSON file in ``node_groups/``."""
+def _for_this_blender(d):
+    v = tuple(bpy.app.version[:2])
+    lo, hi = d.get("blender_min"), d.get("blender_max")
+    return (lo is None or v >= tuple(lo)) and (hi is None or v < tuple(hi))
+
+
+def load_definitions(kind="shader"):
+    """``{group name: definition dict}`` of every JSON file of ``kind``
+    (``"shader"`` or ``"compositor"``) meant for the running Blender line."""
     defs = {}
-    for path in definition_files():
+    for path in definition_files(kind):
         with open(path, encoding="utf-8") as fh:
             try:
                 d = json.load(fh)
@@ -66,6 +105,8 @@ def load_definitions():
                 raise DefinitionError("%s is not valid JSON: %s" % (path, exc)) from exc
         if "name" not in d:
             raise DefinitionError("%s has no \"name\"" % path)
+        if not _for_this_blender(d):
+            continue
         d["_file"] = path
         defs[d["name"]] = d
     return defs
@@ -118,8 +159,9 @@ def _interface(tree, items, in_out, where):
             sock.hide_value = True
 
 
-def build(defn, defs=None, tree=None):
-    """Build (or rebuild in place) the group of ``defn``. Nested groups are ensured first."""
+def build(defn, defs=None, tree=None, params=None):
+    """Build (or rebuild in place) the group of ``defn`` with build
+    ``params`` (see the module docstring). Nested groups are ensured first."""
     where = "node group %r" % defn["name"]
     if tree is None:
         tree = bpy.data.node_groups.new(defn["name"], defn.get("type", "ShaderNodeTree"))
@@ -136,6 +178,8 @@ def build(defn, defs=None, tree=None):
     nodes = {"input": tree.nodes.new('NodeGroupInput'), "output": tree.nodes.new('NodeGroupOutput')}
     nodes["input"].location = (-600, 0)
     nodes["output"].location = (800, 0)
+    params = dict(params or {})
+    tree[PARAMS_KEY] = json.dumps(params, sort_keys=True)
     for key, spec in defn.get("nodes", {}).items():
         here = "%s, node %r" % (where, key)
         if "group" in spec:
@@ -160,6 +204,10 @@ def build(defn, defs=None, tree=None):
         if "script" in spec:
             _script(node, spec["script"], here)
         for sock_key, value in spec.get("inputs", {}).items():
+            if sock_key.endswith("?"):
+                sock_key = sock_key[:-1]
+                if not any(s.name == sock_key or s.identifier == sock_key for s in node.inputs):
+                    continue
             _set_value(_socket(node, sock_key, False, here), value, here)
         if "location" in spec:
             node.location = spec["location"]
@@ -170,6 +218,9 @@ def build(defn, defs=None, tree=None):
         if na not in nodes or nb not in nodes:
             raise DefinitionError("%s: unknown node %r" % (here, na if na not in nodes else nb))
         tree.links.new(_socket(nodes[na], sa, True, here), _socket(nodes[nb], sb, False, here))
+    if "ops" in defn or "outputs_from" in defn:
+        from . import node_ops
+        node_ops.build_ops(tree, defn, nodes, params, defs, where)
     return tree
 
 
@@ -226,22 +277,27 @@ def find_group(name):
     return None
 
 
-def ensure_group(name, defs=None):
-    """The group ``name``, built if missing, rebuilt in place if its version is older.
+def ensure_group(name, defs=None, params=None, kind=None):
+    """The group ``name``, built if missing, rebuilt in place if its version is
+    older or it was built with other ``params``.
 
     Rebuilding in place keeps every material that uses the group working
     (old .blend files upgrade). A user's own group of the same name is never
     touched: ours gets a new name.
     """
-    defs = defs if defs is not None else load_definitions()
+    if defs is None:
+        defs = load_definitions(kind or ("compositor" if name.endswith("(Compositor)") else "shader"))
     if name not in defs:
         raise DefinitionError("no node-group definition named %r in %s" % (name, DEFINITIONS_DIR))
     defn = defs[name]
     tree = find_group(name)
     if tree is None:
-        return build(defn, defs)
-    if int(tree.get(VERSION_KEY, 0)) < int(defn.get("version", 1)):
-        return build(defn, defs, tree)
+        return build(defn, defs, params=params)
+    stale = int(tree.get(VERSION_KEY, 0)) < int(defn.get("version", 1))
+    if params is not None and tree.get(PARAMS_KEY) != json.dumps(dict(params), sort_keys=True):
+        stale = True
+    if stale:
+        return build(defn, defs, tree, params=params)
     return tree
 
 

@@ -1,0 +1,195 @@
+"""The ``ops`` of a node-group definition: a compact form for arithmetic-heavy
+graphs (the compositor groups of ``node_groups/compositor/``).
+
+See :mod:`node_builder` for the format. Each op becomes one node (or, with
+``repeat``, a chain of copies of one group node); its arguments become links
+or input values. Kept apart from :mod:`node_builder` so that the JSON format
+of the shader groups stays as it was.
+"""
+
+from . import node_builder
+
+_KINDS = {
+    "math": ("ShaderNodeMath", "operation"),
+    "vmath": ("ShaderNodeVectorMath", "operation"),
+    "maprange": ("ShaderNodeMapRange", "interpolation_type"),
+    "mix": ("ShaderNodeMix", "data_type"),
+    "translate": ("CompositorNodeTranslate", None),
+    "sep": ("ShaderNodeSeparateXYZ", None),
+    "comb": ("ShaderNodeCombineXYZ", None),
+    "sepcol": ("CompositorNodeSeparateColor", None),
+    "combcol": ("CompositorNodeCombineColor", None),
+}
+
+
+class _Ref:
+    """What an op name stands for: a node, or (for a repeat with no copy)
+    the sources that fed its carried inputs."""
+
+    def __init__(self, node=None, passthrough=None):
+        self.node = node
+        self.passthrough = passthrough or {}
+
+
+def build_ops(tree, defn, nodes, params, defs, where):
+    refs = {k: _Ref(n) for k, n in nodes.items()}
+    x = -400
+    for op in defn.get("ops", []):
+        if not isinstance(op, list) or len(op) < 2:
+            raise node_builder.DefinitionError("%s: op %r must be [name, kind, args...]" % (where, op))
+        name, kind = op[0], op[1]
+        args = list(op[2:])
+        opts = args.pop() if args and isinstance(args[-1], dict) else {}
+        here = "%s, op %r" % (where, name)
+        if name in refs:
+            raise node_builder.DefinitionError("%s: the name is used twice" % here)
+        if "repeat" in opts:
+            refs[name] = _repeat(tree, kind, args, opts, refs, params, defs, here, x)
+        else:
+            node = _new_node(tree, kind, opts, defs, here)
+            node.name = node.label = name
+            node.location = (x, 0)
+            _bind(tree, node, args, opts.get("in", {}), refs, params, here)
+            refs[name] = _Ref(node)
+        x += 180
+    for key, path in defn.get("drivers", {}).items():
+        _drive(tree, refs, key, path, where)
+    out = nodes["output"]
+    for sock, arg in defn.get("outputs_from", {}).items():
+        _feed(tree, out, node_builder._socket(out, sock, False, where), arg, refs, params, where)
+    out.location = (x + 200, 0)
+
+
+def _drive(tree, refs, key, path, where):
+    """A driver on input ``node.Socket`` reading ``path`` of the active scene:
+    a simple expression, evaluated without Python (so on any farm, with
+    scripts disabled), that follows whichever scene is rendered."""
+    name, _, sock = key.partition(".")
+    if name not in refs or refs[name].node is None:
+        raise node_builder.DefinitionError("%s: driver on unknown node %r" % (where, name))
+    socket = node_builder._socket(refs[name].node, sock, False, where)
+    fc = socket.driver_add("default_value")
+    drv = fc.driver
+    drv.type = 'SCRIPTED'
+    var = drv.variables.new()
+    var.name = "v"
+    var.type = 'CONTEXT_PROP'
+    var.targets[0].context_property = 'ACTIVE_SCENE'
+    var.targets[0].data_path = path
+    drv.expression = "v"
+    if not drv.is_simple_expression:
+        raise node_builder.DefinitionError("%s: driver %s is not a simple expression" % (where, key))
+
+
+def _new_node(tree, kind, opts, defs, here):
+    family, _, mode = kind.partition(":")
+    try:
+        if family == "group":
+            node = tree.nodes.new(node_builder._group_node_type(tree))
+            node.node_tree = node_builder.ensure_group(mode, defs)
+        elif family == "node":
+            node = tree.nodes.new(mode)
+        elif family in _KINDS:
+            idname, prop = _KINDS[family]
+            node = tree.nodes.new(idname)
+            if mode:
+                setattr(node, prop, mode)
+            if family == "maprange":
+                node.clamp = True
+        else:
+            raise node_builder.DefinitionError("%s: unknown kind %r" % (here, kind))
+    except (RuntimeError, TypeError) as exc:
+        raise node_builder.DefinitionError("%s: cannot make a %r node: %s" % (here, kind, exc)) from exc
+    for prop, value in opts.get("props", {}).items():
+        try:
+            setattr(node, prop, value)
+        except (AttributeError, TypeError) as exc:
+            raise node_builder.DefinitionError("%s: cannot set %s = %r: %s" % (here, prop, value, exc)) from exc
+    return node
+
+
+def _bind(tree, node, args, named, refs, params, here):
+    inputs = node_builder._available(node.inputs)
+    if len(args) > len(inputs):
+        raise node_builder.DefinitionError("%s: %d arguments for %d inputs (%s)" % (
+            here, len(args), len(inputs), ", ".join(s.name for s in inputs)))
+    for sock, arg in zip(inputs, args):
+        _feed(tree, node, sock, arg, refs, params, here)
+    for key, arg in named.items():
+        optional = key.endswith("?")
+        key = key.rstrip("?")
+        if optional and not any(s.name == key or s.identifier == key for s in node.inputs):
+            continue
+        _feed(tree, node, node_builder._socket(node, key, False, here), arg, refs, params, here)
+
+
+def _value(arg, params, here):
+    if isinstance(arg, str) and arg.startswith("$"):
+        if arg[1:] not in params:
+            raise node_builder.DefinitionError("%s: no build parameter %r" % (here, arg[1:]))
+        return params[arg[1:]]
+    return arg
+
+
+def _feed(tree, node, sock, arg, refs, params, here):
+    arg = _value(arg, params, here)
+    if arg is None:
+        return
+    if isinstance(arg, (int, float, list, bool)):
+        if isinstance(sock.default_value, str) and not isinstance(arg, str):
+            raise node_builder.DefinitionError("%s: %s takes a menu item, not %r" % (here, sock.name, arg))
+        node_builder._set_value(sock, arg, here)
+        return
+    if not isinstance(arg, str):
+        raise node_builder.DefinitionError("%s: bad argument %r" % (here, arg))
+    if arg.startswith("'"):                       # a menu item or enum value: 'Extend'
+        node_builder._set_value(sock, arg.strip("'"), here)
+        return
+    src = _source(arg, refs, here)
+    tree.links.new(src, sock)
+
+
+def _source(arg, refs, here):
+    name, _, sock = arg.partition(".")
+    if name not in refs:
+        raise node_builder.DefinitionError("%s: unknown node %r" % (here, name))
+    ref = refs[name]
+    if ref.node is None:
+        if sock not in ref.passthrough:
+            raise node_builder.DefinitionError("%s: %r has no copy and no carried %r" % (here, name, sock))
+        return ref.passthrough[sock]
+    if not sock:
+        outs = node_builder._available(ref.node.outputs)
+        if not outs:
+            raise node_builder.DefinitionError("%s: node %r has no output" % (here, name))
+        return outs[0]
+    return node_builder._socket(ref.node, sock, True, here)
+
+
+def _repeat(tree, kind, args, opts, refs, params, defs, here, x):
+    count = _value(opts["repeat"] if str(opts["repeat"]).startswith("$") else "$" + opts["repeat"],
+                   params, here)
+    count = int(count)
+    carry = opts.get("carry", {})
+    named = dict(opts.get("in", {}))
+    if args:
+        raise node_builder.DefinitionError("%s: a repeat op takes named inputs only" % here)
+    if count <= 0:
+        return _Ref(passthrough={out: _source(named[inp], refs, here) for out, inp in carry.items()})
+    prev = None
+    for i in range(1, count + 1):
+        node = _new_node(tree, kind, opts, defs, here)
+        node.name = node.label = "%s %d" % (here.rpartition("op ")[2].strip("'"), i)
+        node.location = (x + 180 * (i - 1), -300)
+        p = dict(params, index=i)
+        for key, arg in named.items():
+            if prev is not None and key in carry.values():
+                continue
+            _feed(tree, node, node_builder._socket(node, key, False, here), arg, refs, p, here)
+        if prev is not None:
+            for out, inp in carry.items():
+                tree.links.new(node_builder._socket(prev, out, True, here),
+                               node_builder._socket(node, inp, False, here))
+        prev = node
+    return _Ref(prev)
+

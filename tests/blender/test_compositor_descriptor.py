@@ -1,0 +1,178 @@
+"""The "Expressive Descriptor (Compositor)" group against core.descriptor.compute.
+
+Fields are compared pixel for pixel on analytic normal and depth maps (fed
+as images) on both compositor devices, and on a real render whose camera
+is rotated (the camera-space transform inside the tree). Tolerances: the
+curvatures within 2e-5 of a range of about 0.07 (float32 rounding of two
+different operation orders), the weights within 1e-4; directions agree up
+to sign (|dot| > 0.999) where the tensor is anisotropic (k1 - k2 above 10 %
+of max |k|: elsewhere the direction is undefined). On Blender 4.5 the
+compositor has no edge-replicating Translate, and on both lines a one-pixel border is
+left out of the comparison (the compositor and NumPy replicate the edge differently).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import compositor_eval as ce  # noqa: E402
+from bpy_scenes import add_camera, add_light, add_sphere, reset  # noqa: E402
+from expressive_addon.blender import compat, node_builder, passes  # noqa: E402
+from expressive_addon.core import descriptor  # noqa: E402
+
+GROUP = "Expressive Descriptor (Compositor)"
+FIELDS = ["k1", "k2", "Mean", "Valid", "Silhouette", "Crease", "Conductance",
+          "Direction 1.x", "Direction 1.y"]
+BORDER = 1
+
+
+def _sphere_maps(W=48, H=40, r=15.0):
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    X = (xx + 0.5 - W / 2) / r
+    Y = -(yy + 0.5 - H / 2) / r
+    r2 = X ** 2 + Y ** 2
+    hit = r2 < 1
+    Z = np.sqrt(np.clip(1 - r2, 0, 1))
+    n = np.stack([X, Y, Z], 2) * hit[..., None]
+    depth = np.where(hit, 5 - Z, 1e10).astype(np.float32)
+    return n.astype(np.float32), depth, hit
+
+
+def _saddle_maps(W=48, H=40):
+    """z = (x^2 - y^2) / 60 on a plane, with a crease-free box edge."""
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    x = xx + 0.5 - W / 2
+    y = -(yy + 0.5 - H / 2)
+    zx, zy = x / 30.0, -y / 30.0
+    n = np.stack([-zx, -zy, np.ones_like(zx)], 2)
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    depth = (100 - (x ** 2 - y ** 2) / 60.0).astype(np.float32)   # no silhouette: |grad log d| < 0.01
+    # an island: 3 px of background around it, so the frame's border plays no part
+    depth[:3], depth[-3:], depth[:, :3], depth[:, -3:] = 1e10, 1e10, 1e10, 1e10
+    return n.astype(np.float32), depth
+
+
+def _reference(n, depth, **kw):
+    d = np.where((depth > 0) & (depth < 1e9), depth, np.inf)
+    ref = descriptor.compute(n, d, **kw)
+    return {"k1": ref.k1, "k2": ref.k2, "Mean": ref.mean, "Valid": ref.valid.astype(np.float32),
+            "Silhouette": ref.silhouette, "Crease": ref.crease, "Conductance": ref.conductance,
+            "Direction 1.x": ref.dir1[..., 0], "Direction 1.y": ref.dir1[..., 1], "_ref": ref}
+
+
+def _compare(res, ref, border=BORDER):
+    s = (slice(border, -border or None),) * 2
+    kmax = max(float(np.abs(ref["k1"]).max()), 1e-6)
+    for k in ("k1", "k2", "Mean"):
+        err = np.abs(res[k] - ref[k])[s].max()
+        assert err < 2e-5 + 3e-4 * kmax, (k, err, kmax)
+    for k in ("Valid", "Silhouette", "Crease", "Conductance"):
+        err = np.abs(res[k] - ref[k])[s].max()
+        assert err < 1e-4, (k, err)
+    r = ref["_ref"]
+    aniso = ((r.k1 - r.k2) > 0.1 * kmax) & r.valid
+    inner = np.zeros_like(aniso)
+    inner[s] = True
+    aniso &= inner
+    assert aniso.sum() > 20
+    dot = np.abs(res["Direction 1.x"] * r.dir1[..., 0] + res["Direction 1.y"] * r.dir1[..., 1])
+    assert dot[aniso].min() > 0.999
+
+
+@pytest.mark.parametrize("device", ["CPU", "GPU"])
+def test_sphere_fields_match_numpy(device):
+    n, depth, hit = _sphere_maps()
+    N = 6
+    res = ce.evaluate(GROUP, {"Normal": n, "Depth": depth}, FIELDS, size=(48, 40), device=device,
+                      values={"Iterations": float(N), "Foreshortening": 0.4},
+                      params={"steps": N}, camera=True)
+    ref = _reference(n, depth, iterations=N, foreshortening=0.4)
+    _compare(res, ref)
+    # the sphere is convex: both curvatures positive inside, zero on background
+    inside = ref["_ref"].valid & (ref["Conductance"] > 0.99)
+    assert (res["k2"][inside] > 0).all()
+    assert np.abs(res["k1"][~hit]).max() < 1e-6
+
+
+def test_saddle_with_importance_and_crease_matches_numpy():
+    n, depth = _saddle_maps()
+    # a crease: the right third of the image turns by 60 degrees
+    n2 = n.copy()
+    n2[:, 32:] = np.array([0.75, 0.0, 0.66], np.float32) / np.linalg.norm([0.75, 0, 0.66])
+    imp = np.zeros(depth.shape, np.float32)
+    imp[:, :24] = 1.0
+    imp[:, 24:] = 0.5
+    N = 8
+    res = ce.evaluate(GROUP, {"Normal": n2, "Depth": depth, "Importance": imp}, FIELDS, size=(48, 40),
+                      values={"Iterations": float(N), "Foreshortening": 1.0},
+                      params={"steps": N}, camera=True)
+    ref = _reference(n2, depth, iterations=N, foreshortening=1.0, importance=imp)
+    _compare(res, ref)
+    assert ref["Crease"].max() == 1.0 and res["Crease"].max() > 0.999
+    # a saddle: k1 > 0 > k2 away from the crease
+    left = (slice(8, -8), slice(8, 20))
+    assert (res["k1"][left] > 0).all() and (res["k2"][left] < 0).all()
+
+
+def test_reference_height_rescales_the_steps():
+    """A frame half the Reference Height diffuses a quarter of Iterations:
+    the same features as 100 %, only smaller (issue 10, resolution)."""
+    n, depth, _ = _sphere_maps()
+    N = 4
+    res = ce.evaluate(GROUP, {"Normal": n, "Depth": depth}, FIELDS, size=(48, 40),
+                      values={"Iterations": float(4 * N), "Reference Height": 80.0},
+                      params={"steps": N}, camera=True)
+    _compare(res, _reference(n, depth, iterations=N))
+    # Iterations below the built steps: shorter steps, the same diffusion time
+    res_half = ce.evaluate(GROUP, {"Normal": n, "Depth": depth}, ["k1"], size=(48, 40),
+                           values={"Iterations": 2.0}, params={"steps": 4}, camera=True)
+    ref2 = _reference(n, depth, iterations=2)
+    ref0 = _reference(n, depth, iterations=0)
+    e2 = np.abs(res_half["k1"] - ref2["k1"]).max()
+    e0 = np.abs(res_half["k1"] - ref0["k1"]).max()
+    assert e2 < 0.25 * e0
+
+
+def test_rendered_sphere_rotated_camera_matches_numpy():
+    """Render Layers Normal (world space) and Depth into the group: the camera
+    transform inside the tree (5.x: Active Camera; 4.5: drivers) gives the
+    camera-space normals that the NumPy path reads from its passes."""
+    sc = reset()
+    add_camera(sc, 'ORTHO', location=(5, 0, 0), rotation=(math.pi / 2, 0, math.pi / 2))
+    add_sphere(sc)
+    add_light(sc)
+    W, H = 48, 36
+    sc.render.engine = 'CYCLES'
+    sc.cycles.samples = 1
+    sc.cycles.filter_width = 0.01
+    sc.render.resolution_x, sc.render.resolution_y = W, H
+    sc.render.resolution_percentage = 100
+    ref_passes = passes.render_passes(sc, samples=1)
+    N = 5
+    ref = _reference(ref_passes.normal, np.where(np.isfinite(ref_passes.depth), ref_passes.depth, 1e10),
+                     iterations=N, foreshortening=0.4)
+    vl = sc.view_layers[0]
+    vl.use_pass_normal = True
+    vl.use_pass_z = True
+    for k, v in (("file_format", 'OPEN_EXR'), ("color_depth", '32')):
+        setattr(sc.render.image_settings, k, v)
+    sc.view_settings.view_transform = 'Standard'
+    sc.render.compositor_device = 'CPU'
+    tree, out, _ = compat.ensure_compositor_tree(sc)
+    rl = next(nd for nd in tree.nodes if nd.bl_idname == 'CompositorNodeRLayers')
+    node = tree.nodes.new('CompositorNodeGroup')
+    node.node_tree = node_builder.ensure_group(GROUP, params={"steps": N})
+    tree.links.new(rl.outputs["Normal"], node.inputs["Normal"])
+    tree.links.new(rl.outputs["Depth"], node.inputs["Depth"])
+    node.inputs["Iterations"].default_value = N
+    node.inputs["Foreshortening"].default_value = 0.4
+    sep = tree.nodes.new('ShaderNodeSeparateXYZ')
+    tree.links.new(node.outputs["Direction 1"], sep.inputs[0])
+    src = [node.outputs[k] for k in FIELDS[:7]] + [sep.outputs[0], sep.outputs[1]]
+    planes = ce.render_channels(sc, tree, out.inputs[0], src)
+    res = dict(zip(FIELDS, planes))
+    _compare(res, ref)
+    assert ref["_ref"].valid.sum() > 300

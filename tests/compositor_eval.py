@@ -1,0 +1,115 @@
+"""Run a compositor node group on NumPy arrays and read its outputs back.
+
+The arrays become float images (Image nodes) feeding one group node in the
+scene's compositor; each output is routed to the compositor's output in
+turn (up to four scalar channels per render) and the frame is read back
+from a 32-bit EXR. An empty Cycles scene at 1 sample makes each render a
+fraction of a second, so a test is dominated by the compositor itself.
+Rows are top-down here, as in ``core``.
+"""
+
+import os
+import tempfile
+
+import bpy
+import numpy as np
+
+from expressive_addon.blender import compat, exr
+
+
+def image_from_array(name, a):
+    """A float, non-colour image holding ``a`` ((H, W), (H, W, 3) or (H, W, 4),
+    rows top-down); a plane is written to R, G and B."""
+    a = np.asarray(a, np.float32)
+    H, W = a.shape[:2]
+    rgba = np.zeros((H, W, 4), np.float32)
+    rgba[..., 3] = 1.0
+    if a.ndim == 2:
+        rgba[..., :3] = a[..., None]
+    else:
+        rgba[..., :a.shape[2]] = a
+    img = bpy.data.images.new(name, W, H, float_buffer=True, alpha=True)
+    img.colorspace_settings.name = 'Non-Color'
+    img.pixels.foreach_set(rgba[::-1].ravel())
+    return img
+
+
+def prepare_scene(W, H, device='CPU'):
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    sc = bpy.context.scene
+    sc.render.engine = 'CYCLES'
+    sc.cycles.samples = 1
+    sc.render.resolution_x, sc.render.resolution_y = W, H
+    sc.render.resolution_percentage = 100
+    sc.render.image_settings.file_format = 'OPEN_EXR'
+    sc.render.image_settings.color_depth = '32'
+    sc.render.image_settings.exr_codec = 'ZIP'
+    sc.view_settings.view_transform = 'Standard'
+    sc.render.compositor_device = device
+    sc.render.film_transparent = True
+    return sc
+
+
+def render_channels(sc, tree, out_socket, sources):
+    """Render once per group of at most 4 scalar ``sources`` (output sockets)
+    and return them as (H, W) float32 arrays, rows top-down."""
+    res = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(0, len(sources), 4):
+            chunk = sources[k:k + 4]
+            comb = tree.nodes.new('CompositorNodeCombineColor')
+            for i, s in enumerate(chunk):
+                tree.links.new(s, comb.inputs[i])
+            if len(chunk) < 4:
+                comb.inputs[3].default_value = 1.0
+            tree.links.new(comb.outputs[0], out_socket)
+            sc.render.filepath = os.path.join(tmp, "c%d.exr" % k)
+            bpy.ops.render.render(write_still=True)
+            ch, _ = exr.read_channels(sc.render.filepath)
+            keys = sorted(ch)   # A, B, G, R
+            by = {key.rpartition(".")[2]: ch[key] for key in keys}
+            for i, c in enumerate("RGBA"[:len(chunk)]):
+                res.append(by[c])
+            tree.nodes.remove(comb)
+    return res
+
+
+def evaluate(group_name, inputs, outputs, *, size, device='CPU', values=None, params=None,
+             camera=False):
+    """Outputs of the group ``group_name`` (built with ``params`` in a fresh
+    file, with a camera at the world origin looking down -Z when ``camera``) fed with ``inputs`` ({socket name: array}) and
+    ``values`` ({socket name: number}); ``outputs`` names the outputs, a
+    vector output as ``"Name.x"`` / ``"Name.y"`` / ``"Name.z"``. Returns
+    {name: (H, W) float32}."""
+    W, H = size
+    sc = prepare_scene(W, H, device)
+    if camera:
+        cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
+        sc.collection.objects.link(cam)
+        sc.camera = cam
+    from expressive_addon.blender import node_builder
+    group = node_builder.ensure_group(group_name, params=params)
+    tree, out, _ = compat.ensure_compositor_tree(sc)
+    for n in [n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers']:
+        tree.nodes.remove(n)
+    node = tree.nodes.new('CompositorNodeGroup')
+    node.node_tree = group
+    for name, arr in inputs.items():
+        im = tree.nodes.new('CompositorNodeImage')
+        im.image = image_from_array("in_" + name, arr)
+        tree.links.new(im.outputs["Image"], node.inputs[name])
+    for name, v in (values or {}).items():
+        node.inputs[name].default_value = v
+    sources = []
+    seps = {}
+    for name in outputs:
+        base, _, comp = name.partition(".")
+        sock = node.outputs[base]
+        if comp:
+            if base not in seps:
+                seps[base] = tree.nodes.new('ShaderNodeSeparateXYZ')
+                tree.links.new(sock, seps[base].inputs[0])
+            sock = seps[base].outputs["xyz".index(comp)]
+        sources.append(sock)
+    planes = render_channels(sc, tree, out.inputs[0], sources)
+    return dict(zip(outputs, planes))
