@@ -2,7 +2,7 @@
 
 The arrays become float images (Image nodes) feeding one group node in the
 scene's compositor; each output is routed to the compositor's output in
-turn (up to four scalar channels per render) and the frame is read back
+turn (up to three scalar channels per render) and the frame is read back
 from a 32-bit EXR. An empty Cycles scene at 1 sample makes each render a
 fraction of a second, so a test is dominated by the compositor itself.
 Rows are top-down here, as in ``core``.
@@ -51,17 +51,16 @@ def prepare_scene(W, H, device='CPU'):
 
 
 def render_channels(sc, tree, out_socket, sources):
-    """Render once per group of at most 4 scalar ``sources`` (output sockets)
-    and return them as (H, W) float32 arrays, rows top-down."""
+    """Render once per group of at most 3 scalar ``sources`` (output sockets;
+    R, G and B: the alpha of a render is not a plain channel) and return them as (H, W) float32 arrays, rows top-down."""
     res = []
     with tempfile.TemporaryDirectory() as tmp:
-        for k in range(0, len(sources), 4):
-            chunk = sources[k:k + 4]
+        for k in range(0, len(sources), 3):
+            chunk = sources[k:k + 3]
             comb = tree.nodes.new('CompositorNodeCombineColor')
             for i, s in enumerate(chunk):
                 tree.links.new(s, comb.inputs[i])
-            if len(chunk) < 4:
-                comb.inputs[3].default_value = 1.0
+            comb.inputs[3].default_value = 1.0
             tree.links.new(comb.outputs[0], out_socket)
             sc.render.filepath = os.path.join(tmp, "c%d.exr" % k)
             bpy.ops.render.render(write_still=True)

@@ -33,6 +33,7 @@ class _Ref:
 
 def build_ops(tree, defn, nodes, params, defs, where):
     refs = {k: _Ref(n) for k, n in nodes.items()}
+    check_domains(defn, where)
     x = -400
     for op in defn.get("ops", []):
         if not isinstance(op, list) or len(op) < 2:
@@ -58,6 +59,47 @@ def build_ops(tree, defn, nodes, params, defs, where):
     for sock, arg in defn.get("outputs_from", {}).items():
         _feed(tree, out, node_builder._socket(out, sock, False, where), arg, refs, params, where)
     out.location = (x + 200, 0)
+
+
+def _ref_name(arg):
+    if isinstance(arg, str) and not arg.startswith(("'", "$")):
+        return arg if arg.startswith("input.") else arg.partition(".")[0]
+    return None
+
+
+def check_domains(defn, where):
+    """Refuse ops that would compute on a shifted pixel grid.
+
+    Blender's compositor gives a node the domain of its first input that is
+    an image (single values do not count), and Translate only moves the
+    domain of its output. A node whose first image input comes from a
+    Translate therefore computes on the moved grid, and everything after it
+    is shifted by a pixel (measured on 5.2). So a translated image may only
+    be read by a node (not a group) as a later input, after an image on the
+    frame's own grid; that node resamples it with the Translate's own
+    interpolation and extension. Inputs and ops named in ``single_values``
+    are single values; an op is one when all its inputs are.
+    """
+    single = set(defn.get("single_values", []))
+    shifted = set()
+    for op in defn.get("ops", []):
+        name, kind, args = op[0], op[1], list(op[2:])
+        opts = args.pop() if args and isinstance(args[-1], dict) else {}
+        refs = [_ref_name(a) for a in args] + [_ref_name(a) for a in opts.get("in", {}).values()]
+        images = [r for r in refs if r is not None and r not in single]
+        if kind == "translate":
+            shifted.add(name)
+        elif any(r is not None for r in refs) and not images:
+            single.add(name)
+        elif images and (images[0] in shifted or kind.startswith("group:")) and \
+                any(i in shifted for i in images):
+            raise node_builder.DefinitionError(
+                "%s, op %r: a translated image (%r) is its first image input, or it is a group: it "
+                "would compute on a shifted grid; read the translated image after an input on "
+                "the frame's grid" % (where, name, next(i for i in images if i in shifted)))
+    for sock, arg in defn.get("outputs_from", {}).items():
+        if _ref_name(arg) in shifted:
+            raise node_builder.DefinitionError("%s: output %r comes from a translated image" % (where, sock))
 
 
 def _drive(tree, refs, key, path, where):
