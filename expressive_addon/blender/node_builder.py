@@ -39,12 +39,16 @@ use ``ops``, a compact list of nodes for arithmetic-heavy graphs, each
 Positional args fill the node's available inputs in order; an arg is a
 number, a list (vector), ``"node"`` (its first available output),
 ``"node.Socket"``, ``"input.Name"`` or ``"$param"`` (a build parameter).
-``outputs_from`` maps group outputs to args. A ``repeat`` op is made
+``outputs_from`` maps group outputs to args. An op with ``"when":
+{param: [values]}`` is built only for those parameter values; a group op
+may pass ``"params"`` to its group (built once per parameter set); a
+``repeat`` op's ``"per_copy": [param]`` gives copy i the i-th item of
+those list parameters. A ``repeat`` op is made
 ``params[repeat]`` times; each copy's ``carry`` outputs feed the next
 copy's inputs and later ops read the last copy (or, with no copy, what fed
 the first); ``$index`` is the copy's number from 1. Build parameters are
-stored on the tree (``expressive_params``), and a tree built with other
-parameters is rebuilt. ``blender_min`` / ``blender_max`` ([major, minor])
+stored on the tree (``expressive_params``): one tree per parameter set,
+found again by them. ``blender_min`` / ``blender_max`` ([major, minor])
 pick the definition of a group for the running Blender line. An input
 key ending in ``?`` is set only where the node has that socket.
 
@@ -269,17 +273,20 @@ def _group_node_type(tree):
             "GeometryNodeTree": "GeometryNodeGroup"}[tree.bl_idname]
 
 
-def find_group(name):
-    """Our group built from definition ``name`` (by its stored definition name), or None."""
+def find_group(name, params=None):
+    """Our group built from definition ``name`` (by its stored definition
+    name) with build ``params`` (any, when None), or None."""
+    want = None if params is None else json.dumps(dict(params), sort_keys=True)
     for tree in bpy.data.node_groups:
-        if tree.get(NAME_KEY) == name:
+        if tree.get(NAME_KEY) == name and (want is None or tree.get(PARAMS_KEY, "{}") == want):
             return tree
     return None
 
 
 def ensure_group(name, defs=None, params=None, kind=None):
-    """The group ``name``, built if missing, rebuilt in place if its version is
-    older or it was built with other ``params``.
+    """The group ``name`` built with ``params``: found, built if missing
+    (one tree per parameter set: a descriptor of 10 steps and one of 30 live
+    side by side), rebuilt in place if its version is older.
 
     Rebuilding in place keeps every material that uses the group working
     (old .blend files upgrade). A user's own group of the same name is never
@@ -290,13 +297,10 @@ def ensure_group(name, defs=None, params=None, kind=None):
     if name not in defs:
         raise DefinitionError("no node-group definition named %r in %s" % (name, DEFINITIONS_DIR))
     defn = defs[name]
-    tree = find_group(name)
+    tree = find_group(name, params)
     if tree is None:
         return build(defn, defs, params=params)
-    stale = int(tree.get(VERSION_KEY, 0)) < int(defn.get("version", 1))
-    if params is not None and tree.get(PARAMS_KEY) != json.dumps(dict(params), sort_keys=True):
-        stale = True
-    if stale:
+    if int(tree.get(VERSION_KEY, 0)) < int(defn.get("version", 1)):
         return build(defn, defs, tree, params=params)
     return tree
 

@@ -7,7 +7,12 @@ or input values. Kept apart from :mod:`node_builder` so that the JSON format
 of the shader groups stays as it was.
 """
 
+import re
+
 from . import node_builder
+
+_WHOLE = re.compile(r"\$[A-Za-z_][A-Za-z0-9_]*")
+_EMBEDDED = re.compile(r"\$([A-Za-z_][A-Za-z0-9_]*)")
 
 _KINDS = {
     "math": ("ShaderNodeMath", "operation"),
@@ -31,11 +36,42 @@ class _Ref:
         self.passthrough = passthrough or {}
 
 
+def _included(opts, params):
+    """An op with ``when`` {param: [values]} is built only where every
+    named build parameter has one of its values."""
+    for key, values in opts.get("when", {}).items():
+        if params.get(key) not in values:
+            return False
+    return True
+
+
+def active_ops(defn, params):
+    """The ops of ``defn`` built for ``params`` (see ``when``)."""
+    out = []
+    for op in defn.get("ops", []):
+        opts = op[-1] if len(op) > 2 and isinstance(op[-1], dict) else {}
+        if _included(opts, params):
+            out.append(op)
+    return out
+
+
+def _substitute(x, params):
+    """``"h_$kind"`` -> ``"h_ridge"``: build parameters named inside longer strings."""
+    if isinstance(x, str) and "$" in x and not _WHOLE.fullmatch(x):
+        return _EMBEDDED.sub(lambda m: str(params[m.group(1)]) if m.group(1) in params else m.group(0), x)
+    if isinstance(x, list):
+        return [_substitute(v, params) for v in x]
+    if isinstance(x, dict):
+        return {k: (v if k == "when" else _substitute(v, params)) for k, v in x.items()}
+    return x
+
+
 def build_ops(tree, defn, nodes, params, defs, where):
     refs = {k: _Ref(n) for k, n in nodes.items()}
-    check_domains(defn, where)
+    ops = [_substitute(op, params) for op in active_ops(defn, params)]
+    check_domains(dict(defn, ops=ops), where)
     x = -400
-    for op in defn.get("ops", []):
+    for op in ops:
         if not isinstance(op, list) or len(op) < 2:
             raise node_builder.DefinitionError("%s: op %r must be [name, kind, args...]" % (where, op))
         name, kind = op[0], op[1]
@@ -44,6 +80,8 @@ def build_ops(tree, defn, nodes, params, defs, where):
         here = "%s, op %r" % (where, name)
         if name in refs:
             raise node_builder.DefinitionError("%s: the name is used twice" % here)
+        if "params" in opts:
+            opts = dict(opts, params={k: _value(v, params, here) for k, v in opts["params"].items()})
         if "repeat" in opts:
             refs[name] = _repeat(tree, kind, args, opts, refs, params, defs, here, x)
         else:
@@ -56,7 +94,7 @@ def build_ops(tree, defn, nodes, params, defs, where):
     for key, path in defn.get("drivers", {}).items():
         _drive(tree, refs, key, path, where)
     out = nodes["output"]
-    for sock, arg in defn.get("outputs_from", {}).items():
+    for sock, arg in _substitute(defn.get("outputs_from", {}), params).items():
         _feed(tree, out, node_builder._socket(out, sock, False, where), arg, refs, params, where)
     out.location = (x + 200, 0)
 
@@ -128,7 +166,7 @@ def _new_node(tree, kind, opts, defs, here):
     try:
         if family == "group":
             node = tree.nodes.new(node_builder._group_node_type(tree))
-            node.node_tree = node_builder.ensure_group(mode, defs)
+            node.node_tree = node_builder.ensure_group(mode, defs, params=opts.get("params"))
         elif family == "node":
             node = tree.nodes.new(mode)
         elif family in _KINDS:
@@ -177,7 +215,9 @@ def _feed(tree, node, sock, arg, refs, params, here):
     arg = _value(arg, params, here)
     if arg is None:
         return
-    if isinstance(arg, (int, float, list, bool)):
+    if isinstance(arg, bool):
+        arg = float(arg)
+    if isinstance(arg, (int, float, list)):
         if isinstance(sock.default_value, str) and not isinstance(arg, str):
             raise node_builder.DefinitionError("%s: %s takes a menu item, not %r" % (here, sock.name, arg))
         node_builder._set_value(sock, arg, here)
@@ -224,6 +264,8 @@ def _repeat(tree, kind, args, opts, refs, params, defs, here, x):
         node.name = node.label = "%s %d" % (here.rpartition("op ")[2].strip("'"), i)
         node.location = (x + 180 * (i - 1), -300)
         p = dict(params, index=i)
+        for key in opts.get("per_copy", []):
+            p[key] = params[key][i - 1]
         for key, arg in named.items():
             if prev is not None and key in carry.values():
                 continue

@@ -67,6 +67,7 @@ __all__ = [
     "features",
     "singularity",
     "extract_profiles",
+    "cubic_fit_weights",
     "skeleton_points",
     "hysteresis",
     "smooth_skeleton",
@@ -386,9 +387,7 @@ def extract_profiles(height, direction, singularity=None, samples=4, *, workers=
     del gin, hin
     HGc = HG.view(np.complex64).reshape(-1)
 
-    u = np.arange(-k, k + 1, dtype=np.float64)
-    X = np.stack((u ** 3, u ** 2, u, np.ones_like(u)), axis=1)
-    Pinv = np.linalg.solve(X.T @ X, X.T).astype(_F32)    # (4, 2k+1)
+    Pinv = cubic_fit_weights(k)                          # (4, 2k+1)
 
     out_off = np.zeros((H, W), _F32)
     out_h = np.zeros((H, W), _F32)
@@ -606,6 +605,21 @@ def extract_profiles(height, direction, singularity=None, samples=4, *, workers=
     _run_bands(band, H, W, nw, workspaces=True)
     return Profiles(offset=out_off, height=out_h, curvature=out_c, step=out_s,
                     direction=out_d, valid=out_v)
+
+
+def cubic_fit_weights(samples):
+    """The least-squares weights of the profile fit: a (4, 2k+1) float32
+    array P such that the cubic ``a u^3 + b u^2 + c u + d`` closest to the
+    samples h(u), u = -k..k, has ``(a, b, c, d) = P @ h`` (the
+    pseudo-inverse ``(X^T X)^-1 X^T``). Shared by :func:`extract_profiles`
+    and the compositor's "Expressive Lines (Compositor)" group, which
+    carries them as constants."""
+    k = _desc._check_int(samples, "samples")
+    if k < 2:
+        raise ValueError(f"samples must be >= 2 (a cubic needs at least 4 samples); got {samples!r}")
+    u = np.arange(-k, k + 1, dtype=np.float64)
+    X = np.stack((u ** 3, u ** 2, u, np.ones_like(u)), axis=1)
+    return np.linalg.solve(X.T @ X, X.T).astype(_F32)
 
 
 def hysteresis(profiles: Profiles, low, high, *, min_length=0.0, band=1.0):
