@@ -78,7 +78,8 @@ def evaluate(group_name, inputs, outputs, *, size, device='CPU', values=None, pa
     """Outputs of the group ``group_name`` (built with ``params`` in a fresh
     file, with a camera at the world origin looking down -Z when ``camera``) fed with ``inputs`` ({socket name: array}) and
     ``values`` ({socket name: number}); ``outputs`` names the outputs, a
-    vector output as ``"Name.x"`` / ``"Name.y"`` / ``"Name.z"``. Returns
+    vector output as ``"Name.x"`` / ``"Name.y"`` / ``"Name.z"``, a colour's
+    channel as ``"Name.R"`` .. ``"Name.A"``. Returns
     {name: (H, W) float32}."""
     W, H = size
     sc = prepare_scene(W, H, device)
@@ -105,10 +106,12 @@ def evaluate(group_name, inputs, outputs, *, size, device='CPU', values=None, pa
         base, _, comp = name.partition(".")
         sock = node.outputs[base]
         if comp:
-            if base not in seps:
-                seps[base] = tree.nodes.new('ShaderNodeSeparateXYZ')
-                tree.links.new(sock, seps[base].inputs[0])
-            sock = seps[base].outputs["xyz".index(comp)]
+            colour = comp in "RGBA"
+            key = (base, colour)
+            if key not in seps:
+                seps[key] = tree.nodes.new('CompositorNodeSeparateColor' if colour else 'ShaderNodeSeparateXYZ')
+                tree.links.new(sock, seps[key].inputs[0])
+            sock = seps[key].outputs[("RGBA" if colour else "xyz").index(comp)]
         sources.append(sock)
     planes = render_channels(sc, tree, out.inputs[0], sources)
     return dict(zip(outputs, planes))

@@ -81,6 +81,8 @@ __all__ = [
     "tone_map",
     "render",
     "composite",
+    "band_coverage",
+    "profile_ink",
 ]
 
 MODES = ("ink", "pencil", "airbrush", "custom")
@@ -788,6 +790,26 @@ def band_coverage(r, width, filter_width=FILTER_WIDTH):
         x = np.clip(x, -h, h)
         return np.where(x <= 0, (x + h) * (x + h) * inv, 1 - (h - x) * (h - x) * inv)
     return np.clip(cdf(r + half) - cdf(r - half), 0, 1).astype(_F32, copy=False)
+
+
+def profile_ink(profiles: Profiles, size=3.0, *, threshold=0.0, opacity=1.0,
+                min_curvature=1e-4, filter_width=FILTER_WIDTH):
+    """Ink alpha (H, W) float32 drawn by each pixel from its *own* profile:
+    ``band_coverage(|offset|, size)`` where the profile is valid, its height
+    over ``threshold`` and its curvature at least ``min_curvature``, times
+    ``opacity``. Along a line this is the band of width ``size`` about the
+    skeleton that :func:`render`'s ink (the union of round brushes on the
+    skeleton points) draws; it differs at line ends (no round caps) and
+    where lines meet, and draws only where profiles reach (``size`` up to
+    about 2 k px). It is what the compositor's "Expressive Lines
+    (Compositor)" group computes, since a compositor can gather but not
+    scatter; this function is its reference."""
+    if not (np.isfinite(size) and size > 0):
+        raise ValueError(f"size must be finite and > 0; got {size!r}")
+    ok = np.asarray(profiles.valid, bool) & (np.abs(profiles.curvature) >= min_curvature)
+    ok &= np.asarray(profiles.height) > _F32(threshold)
+    cov = band_coverage(np.abs(np.asarray(profiles.offset, _F32)), size, filter_width)
+    return (cov * ok * _F32(opacity)).astype(_F32)
 
 
 def _accumulate_coverage(H, W, idx, wa, col, tx, ty, sa, centre_off=None, disp=None,

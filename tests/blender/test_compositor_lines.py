@@ -1,0 +1,131 @@
+"""The "Expressive Lines (Compositor)" group against the Python lines core.
+
+For every line kind, the group's profiles (offset, height, curvature,
+validity) on small analytic frames are compared with ``lines.features``,
+``lines.singularity`` and ``lines.extract_profiles`` on the same inputs,
+and its ink layer with ``brushes.profile_ink`` of the NumPy profiles.
+Tolerances: the same pixels have a profile (at most 0.5 % of them differ,
+where a cubic's maximum sits on the sampled range's edge), skeleton
+positions within 0.05 px (99 % within 0.01 px; the issue asks 0.5 px:
+float32 rounding grows where a cubic's maximum is ill-conditioned),
+heights within 1e-3 of their range (99 % within 1e-4), curvatures within
+1e-2 (99 % within 1e-3), ink alpha within 1e-2 (it follows the offsets). A two-pixel frame border is left out
+(the compositor and NumPy treat the edge differently). Blender 5.x only:
+4.5's compositor has no bilinear displacement, and the group refuses to
+build there with a message that says so.
+"""
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import compositor_eval as ce  # noqa: E402
+from expressive_addon.blender import compat  # noqa: E402
+from expressive_addon.blender.compositor import groups  # noqa: E402
+from expressive_addon.core import brushes, descriptor, lines  # noqa: E402
+
+W, H = 64, 48
+B = (slice(2, -2),) * 2
+
+
+def _scene_maps():
+    """A sphere in front of a wavy plane: silhouettes, creases of shading,
+    ridges and valleys, and a luminance pattern."""
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    # wavy plane z = 0.6 sin(x / 5) cos(y / 7) at depth 20
+    x, y = xx + 0.5 - W / 2, -(yy + 0.5 - H / 2)
+    zx = 0.6 / 5 * np.cos(x / 5) * np.cos(y / 7)
+    zy = -0.6 / 7 * np.sin(x / 5) * np.sin(y / 7)
+    n = np.stack([-zx, -zy, np.ones_like(zx)], 2)
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    depth = 200 - 0.6 * np.sin(x / 5) * np.cos(y / 7)
+    # a sphere of radius 12 px in front, at the left
+    X, Y = (x + 12) / 12.0, (y - 2) / 12.0
+    r2 = X ** 2 + Y ** 2
+    hit = r2 < 1
+    Z = np.sqrt(np.clip(1 - r2, 0, 1))
+    n[hit] = np.stack([X, Y, Z], 2)[hit]
+    depth = np.where(hit, 100 - 12 * Z, depth).astype(np.float32)
+    depth[:, -6:] = 1e10                      # background on the right
+    n[:, -6:] = 0
+    lum = (0.5 + 0.4 * np.sign(np.sin(xx / 6.0 + yy / 9.0))).astype(np.float32)
+    img = np.stack([lum, lum, lum, np.ones_like(lum)], 2)
+    return n.astype(np.float32), depth, img
+
+
+def _reference(kind, n, depth, img, iterations, samples):
+    dinf = np.where((depth > 0) & (depth < 1e9), depth, np.inf)
+    desc = descriptor.compute(n, dinf, iterations=4, foreshortening=0.4)
+    if kind == "contour":
+        h, th = lines.features(kind, depth=dinf, iterations=iterations)
+    elif kind == "surface_edge":
+        h, th = lines.features(kind, normal=n, depth=dinf, iterations=iterations)
+    elif kind == "luminance_edge":
+        h, th = lines.features(kind, luminance=img[..., :3], iterations=iterations)
+    else:
+        h, th = lines.features(kind, descriptor=desc, iterations=iterations)
+    gam = lines.singularity(th, depth=dinf)
+    return desc, lines.extract_profiles(h, th, gam, samples=samples)
+
+
+@pytest.mark.skipif(compat.IS_5, reason="the 4.5 refusal")
+def test_lines_group_refuses_4_5_clearly():
+    with pytest.raises(RuntimeError, match="5.x"):
+        groups.ensure_lines_group("contour")
+
+
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
+@pytest.mark.parametrize("kind,iterations", [("contour", 0), ("contour", 3), ("surface_edge", 2),
+                                             ("luminance_edge", 2), ("ridge", 0), ("valley", 0),
+                                             ("inflection", 2)])
+def test_profiles_and_ink_match_numpy(kind, iterations):
+    n, depth, img = _scene_maps()
+    k = 4
+    desc, p = _reference(kind, n, depth, img, iterations, k)
+    inputs = {"Normal": n, "Depth": depth, "Image": img, "k1": desc.k1, "k2": desc.k2,
+              "Direction 1": np.dstack([desc.dir1, np.zeros((H, W), np.float32)]),
+              "Mean": desc.mean, "Conductance": desc.conductance, "Silhouette": desc.silhouette,
+              "Valid": desc.valid.astype(np.float32)}
+    outs = ["Offset", "Height", "Curvature", "Profile Valid"]
+    res = ce.evaluate(groups.LINES, inputs, outs, size=(W, H), camera=True,
+                      params=groups.lines_params(kind, k, iterations),
+                      values={"Iterations": float(iterations), "Size": 2.5})
+    pv = res["Profile Valid"] > 0.5
+    both = pv & p.valid
+    differ = (pv != p.valid)[B]
+    assert p.valid[B].sum() > 50, kind
+    assert differ.sum() <= max(2, 0.005 * differ.size), (kind, differ.sum())
+    inner = np.zeros_like(both)
+    inner[B] = True
+    both &= inner
+    doff = np.abs(res["Offset"] - p.offset)[both]
+    hr = max(float(np.abs(p.height).max()), 1e-6)
+    dh = np.abs(res["Height"] - p.height)[both] / hr
+    cr = max(float(np.abs(p.curvature).max()), 1e-6)
+    dc = np.abs(res["Curvature"] - p.curvature)[both] / cr
+    assert doff.max() < 0.05 and np.percentile(doff, 99) < 1e-2
+    assert dh.max() < 1e-3 and np.percentile(dh, 99) < 1e-4
+    assert dc.max() < 1e-2 and np.percentile(dc, 99) < 1e-3
+
+
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
+def test_ink_layer_is_profile_ink_and_lays_over_the_image():
+    n, depth, img = _scene_maps()
+    desc, p = _reference("contour", n, depth, img, 0, 4)
+    res = ce.evaluate(groups.LINES, {"Depth": depth, "Image": img, "Silhouette": desc.silhouette}, ["Layer.A", "Layer.R", "Image.G"],
+                      size=(W, H), camera=True, params=groups.lines_params("contour", 4, 0),
+                      values={"Size": 2.5, "Threshold": 0.05, "Colour": [1.0, 0.0, 0.0, 1.0],
+                              "Opacity": 0.8})
+    ref = brushes.profile_ink(p, 2.5, threshold=0.05, opacity=0.8)
+    assert ref.max() > 0.75 and (ref > 0.5).sum() > 100
+    err = np.abs(res["Layer.A"] - ref)
+    assert err[B].max() < 1e-2
+    assert np.abs(res["Layer.R"] - ref)[B].max() < 1e-2          # premultiplied red ink
+    # green over the image: image * (1 - alpha) + 0
+    assert np.abs(res["Image.G"] - img[..., 1] * (1 - ref))[B].max() < 1e-2
+    # the compositor's ink is the NumPy renderer's ink along lines
+    splat = brushes.render(p, "ink", size=2.5, ink_width=1.0, min_height=0.05)[..., 3]
+    a, b = ref > 0.5, splat > 0.5
+    iou = (a & b).sum() / max((a | b).sum(), 1)
+    assert iou > 0.7, iou
