@@ -124,8 +124,14 @@ def test_ink_layer_is_profile_ink_and_lays_over_the_image():
     assert np.abs(res["Layer.R"] - ref)[B].max() < 1e-2          # premultiplied red ink
     # green over the image: image * (1 - alpha) + 0
     assert np.abs(res["Image.G"] - img[..., 1] * (1 - ref))[B].max() < 1e-2
-    # the compositor's ink is the NumPy renderer's ink along lines
+    # every pixel the NumPy renderer inks is within a pixel of the compositor's ink
+    # (which also draws where the splat ink breaks, between pixels at silhouettes)
     splat = brushes.render(p, "ink", size=2.5, ink_width=1.0, min_height=0.05)[..., 3]
     a, b = ref > 0.5, splat > 0.5
-    iou = (a & b).sum() / max((a | b).sum(), 1)
-    assert iou > 0.7, iou
+    near = a.copy()
+    near[1:] |= a[:-1]
+    near[:-1] |= a[1:]
+    near2 = near.copy()
+    near2[:, 1:] |= near[:, :-1]
+    near2[:, :-1] |= near[:, 1:]
+    assert b.sum() > 100 and (near2 & b).sum() / b.sum() > 0.98
