@@ -13,7 +13,7 @@ Heights are in each feature's own units (table 7.1), rescaled so that one
 default works across scenes:
 
 ===============  ==========================================================
-contour          |grad depth| / median depth of the frame (a relative depth
+contour          |grad depth| / mean depth of the frame (a relative depth
                  step per pixel: 0.1 is a 10 % jump between neighbours)
 surface_edge     |g_n| (change of the normal's slope per pixel)
 luminance_edge   |grad luminance| per pixel, luminance in [0, 1]
@@ -266,15 +266,23 @@ def _check_inputs(spec, inp):
                          f"pass{'es' if len(missing) > 1 else ''}, which this frame does not have")
 
 
+def contour_depth_scale(depth):
+    """What contour heights (depth steps) are divided by, so that their
+    strength is relative to the scene's size: the mean of the finite,
+    positive depths (1 where there are none). The mean, not the median: the
+    compositor's "Expressive Lines (Compositor)" computes the same from
+    frame averages (Levels), which a compositor has and medians it has not."""
+    d = np.asarray(depth, np.float64)
+    ok = np.isfinite(d) & (d > 0)
+    return max(float(d[ok].mean()), 1e-12) if ok.any() else 1.0
+
+
 def _feature(spec, inp):
     kind = spec.kind
     iterations = spec.effective_iterations(inp.shape[0], inp.pixel_scale)
     if kind == "contour":
         h, theta = lines.features("contour", depth=inp.depth, iterations=iterations)
-        d = np.asarray(inp.depth, _F32)
-        ok = np.isfinite(d) & (d > 0)
-        med = float(np.median(d[ok])) if ok.any() else 1.0
-        h = h / _F32(max(med, 1e-12))
+        h = h / _F32(contour_depth_scale(inp.depth))
     elif kind == "surface_edge":
         h, theta = lines.features("surface_edge", normal=inp.normal, depth=inp.depth,
                                   iterations=iterations)

@@ -23,7 +23,7 @@ bpy = pytest.importorskip("bpy")
 import compositor_eval as ce  # noqa: E402
 from expressive_addon.blender import compat  # noqa: E402
 from expressive_addon.blender.compositor import groups  # noqa: E402
-from expressive_addon.core import brushes, descriptor, lines  # noqa: E402
+from expressive_addon.core import brushes, descriptor, line_layers, lines  # noqa: E402
 
 W, H = 64, 48
 B = (slice(2, -2),) * 2
@@ -57,8 +57,9 @@ def _scene_maps():
 def _reference(kind, n, depth, img, iterations, samples):
     dinf = np.where((depth > 0) & (depth < 1e9), depth, np.inf)
     desc = descriptor.compute(n, dinf, iterations=4, foreshortening=0.4)
-    if kind == "contour":
+    if kind == "contour":      # strength relative to the scene's size, as the layers use it
         h, th = lines.features(kind, depth=dinf, iterations=iterations)
+        h = h / np.float32(line_layers.contour_depth_scale(dinf))
     elif kind == "surface_edge":
         h, th = lines.features(kind, normal=n, depth=dinf, iterations=iterations)
     elif kind == "luminance_edge":
@@ -115,9 +116,9 @@ def test_ink_layer_is_profile_ink_and_lays_over_the_image():
     desc, p = _reference("contour", n, depth, img, 0, 4)
     res = ce.evaluate(groups.LINES, {"Depth": depth, "Image": img, "Silhouette": desc.silhouette}, ["Layer.A", "Layer.R", "Image.G"],
                       size=(W, H), camera=True, params=groups.lines_params("contour", 4, 0),
-                      values={"Size": 2.5, "Threshold": 0.05, "Colour": [1.0, 0.0, 0.0, 1.0],
+                      values={"Size": 2.5, "Threshold": 0.0005, "Colour": [1.0, 0.0, 0.0, 1.0],
                               "Opacity": 0.8})
-    ref = brushes.profile_ink(p, 2.5, threshold=0.05, opacity=0.8)
+    ref = brushes.profile_ink(p, 2.5, threshold=0.0005, opacity=0.8)
     assert ref.max() > 0.75 and (ref > 0.5).sum() > 100
     err = np.abs(res["Layer.A"] - ref)
     assert err[B].max() < 1e-2
@@ -126,7 +127,7 @@ def test_ink_layer_is_profile_ink_and_lays_over_the_image():
     assert np.abs(res["Image.G"] - img[..., 1] * (1 - ref))[B].max() < 1e-2
     # every pixel the NumPy renderer inks is within a pixel of the compositor's ink
     # (which also draws where the splat ink breaks, between pixels at silhouettes)
-    splat = brushes.render(p, "ink", size=2.5, ink_width=1.0, min_height=0.05)[..., 3]
+    splat = brushes.render(p, "ink", size=2.5, ink_width=1.0, min_height=0.0005)[..., 3]
     a, b = ref > 0.5, splat > 0.5
     near = a.copy()
     near[1:] |= a[:-1]
