@@ -54,9 +54,35 @@ ensure_chromium() {
   fi
 }
 
+ensure_node() {
+  # tests/core/test_farm_files.py syntax-checks the Flamenco job type
+  # (farm/flamenco/expressive_render.js) and runs its compileJob with node.
+  if command -v node >/dev/null 2>&1; then return 0; fi
+  local as_root=""
+  if [ "$(id -u)" != 0 ]; then
+    if command -v sudo >/dev/null 2>&1 && sudo -n true 2>/dev/null; then as_root="sudo -n"
+    else
+      echo "warning: node not found and cannot install it (not root, no passwordless sudo); the Flamenco job type's JavaScript checks will be skipped" >&2
+      return 0
+    fi
+  fi
+  if ! command -v apt-get >/dev/null 2>&1; then
+    echo "warning: node not found and apt-get is unavailable; the Flamenco job type's JavaScript checks will be skipped" >&2
+    return 0
+  fi
+  echo "installing Node.js (Debian package nodejs)" >&2
+  if ($as_root apt-get update -qq && $as_root env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq nodejs >/dev/null); then
+    command -v node >/dev/null 2>&1 \
+      || echo "warning: nodejs installed but node is not on PATH; the Flamenco job type's JavaScript checks will be skipped" >&2
+  else
+    echo "warning: could not install nodejs (apt offline or no package registry?); the Flamenco job type's JavaScript checks will be skipped" >&2
+  fi
+}
+
 lines=("$@"); [ ${#lines[@]} -gt 0 ] || lines=(4.5 5.2)
 ensure_mesa
 ensure_chromium
+ensure_node
 for line in "${lines[@]}"; do
   py_minor="${PY[$line]:?unknown Blender line $line}"; bpy_ver="${BPY[$line]}"
   venv="$ENVS/bpy-$line"
