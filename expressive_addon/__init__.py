@@ -11,9 +11,9 @@ _registered = []
 
 
 def _modules():
-    from .ui import properties, operators, line_operators, preset_ui, panels
+    from .ui import properties, operators, line_operators, preset_ui, panels, compositor_ui
     from .blender import render_hooks, frame_refresh, shape_picking, viewport
-    return (properties, operators, line_operators, preset_ui, panels, render_hooks,
+    return (properties, operators, line_operators, preset_ui, panels, compositor_ui, render_hooks,
             frame_refresh, shape_picking, viewport)
 
 

@@ -260,7 +260,8 @@ class EXPRESSIVE_OT_lines_to_compositor(bpy.types.Operator):
 
 class EXPRESSIVE_OT_render_key(bpy.types.Operator):
     """F12 and Ctrl+F12 with the Expressive toggle on: render with the lines stage (Render
-    Image / Render Animation). With the toggle off the key goes on to Blender's own render"""
+    Image / Render Animation). With the toggle off, or once Set Up Expressive Compositing has
+    put the lines in the compositor (Blender 5.x), the key goes on to Blender's own render"""
     bl_idname = "expressive.render_key"
     bl_label = "Render (Expressive)"
     bl_options = {'REGISTER'}
@@ -270,7 +271,10 @@ class EXPRESSIVE_OT_render_key(bpy.types.Operator):
                                                   "current frame (F12)")
 
     def _active(self, context):
+        from ..blender.compositor import groups, setup
         st = getattr(context.scene, "expressive", None) if context.scene else None
+        if st is not None and setup.is_set_up(context.scene) and groups.lines_supported():
+            return False    # the compositor draws the lines: F12 is Blender's own render
         return (st is not None and st.enabled and any(l.enabled for l in st.line_layers)
                 and EXPRESSIVE_OT_render_lines.poll(context))
 

@@ -1,0 +1,372 @@
+"""Set Up Expressive Compositing: put the compositor groups into a scene.
+
+:func:`setup` enables the passes the groups read, then adds to the scene's
+compositor tree (5.x ``compositing_node_group``, 4.5 ``scene.node_tree``;
+made if there is none) one "Expressive Descriptor (Compositor)" node fed by
+Render Layers, and one "Expressive Lines (Compositor)" node per enabled
+line layer, chained just before the compositor's output: the single link
+into the output now passes through the lines, so they are laid over the
+user's finished image. No node of the user's is removed, moved or
+rewired; our nodes carry the custom property :data:`NODE_KEY` and sit in
+a frame labelled "Expressive", and a second set-up updates them in place.
+
+The line layers and the descriptor settings of the panel stay the only
+copy of the settings: :func:`sync` writes them into the nodes (and
+rebuilds a group when a build parameter changes: kind, samples, steps,
+colour source). The add-on calls it whenever they change; the saved
+.blend holds plain node values, so it renders the same on a machine where
+the add-on is not installed.
+
+:func:`check` says what stops or limits the compositor path in a scene,
+as ``[(level, message)]`` with level 'ERROR' or 'WARNING'.
+"""
+
+import bpy
+
+from ...core import descriptor as core_descriptor
+from .. import compat, descriptor_frames
+from . import groups
+
+NODE_KEY = "expressive_compositor"
+SCENE_KEY = "expressive_compositing"
+FRAME_LABEL = "Expressive"
+
+
+class SetupError(ValueError):
+    """The scene cannot be set up; the message says why and what to do."""
+
+
+# --------------------------------------------------------------------------
+# what a scene needs
+
+
+def render_layer(scene):
+    """The view layer the compositor's Render Layers read by default."""
+    return next((vl for vl in scene.view_layers if vl.use), scene.view_layers[0])
+
+
+def check(scene):
+    """``[(level, message)]``: what stops ('ERROR') or limits ('WARNING') the
+    compositor path in ``scene``. Passes are only checked once set up (set-up
+    turns them on)."""
+    out = []
+    cam = scene.camera
+    if cam is None:
+        out.append(('ERROR', "The scene has no camera: the descriptor is computed in the "
+                             "camera's space. Add a camera and make it the scene camera"))
+    elif cam.type == 'CAMERA' and cam.data.type == 'PANO':
+        out.append(('ERROR', "The scene camera %r is panoramic: the descriptor needs a "
+                             "perspective or orthographic camera" % cam.name))
+    if scene.render.use_border:
+        out.append(('WARNING', "Render Region is on: the compositor sees only the region, so "
+                               "lines are cut at its edge and the scale follows its height. "
+                               "Turn Render Region off for final frames"))
+    if is_set_up(scene):
+        vl = render_layer(scene)
+        missing = [name for name, on in (("Normal", vl.use_pass_normal), ("Z (Depth)", vl.use_pass_z))
+                   if not on]
+        if missing:
+            out.append(('ERROR', "The %s pass%s of view layer %r %s off: the Expressive "
+                                 "compositor nodes read %s. Run Set Up Expressive Compositing "
+                                 "again, or enable %s in View Layer Properties > Passes" % (
+                                     " and ".join(missing), "es" if len(missing) > 1 else "",
+                                     vl.name, "are" if len(missing) > 1 else "is",
+                                     "them" if len(missing) > 1 else "it",
+                                     "them" if len(missing) > 1 else "it")))
+    if compat.normalise_engine(scene.render.engine) == 'CYCLES':
+        out.append(('WARNING', "Cycles: the viewport compositor gets no render passes (Blender "
+                               "shows them for EEVEE only), so the lines appear in final renders "
+                               "(F12, Ctrl+F12, blender -b), not in the viewport"))
+    layers = [l for l in scene.expressive.line_layers if l.enabled]
+    if layers and not groups.lines_supported():
+        out.append(('WARNING', "Blender %s: the compositor lines need Blender 5.x (4.5's "
+                               "compositor has no bilinear displacement); the descriptor is set "
+                               "up, and the lines stay on the Python stage (Render Lines)"
+                    % bpy.app.version_string))
+    for l in layers:
+        for msg in layer_limits(l):
+            out.append(('WARNING', "Layer %r: %s" % (l.name, msg)))
+    st = scene.expressive
+    if st.importance_mode != 'NONE':
+        out.append(('WARNING', "Importance (%s) is not in the compositor descriptor yet: it "
+                               "diffuses every pixel fully" % st.importance_mode.title()))
+    return out
+
+
+def layer_limits(layer):
+    """What the compositor group of ``layer`` draws differently from the
+    Python stage (the Python stage stays the reference)."""
+    out = []
+    if layer.mode != 'ink':
+        out.append("%s weight is drawn as ink by the compositor" % layer.mode.title())
+    if layer.footprint != 'disk':
+        out.append("the %s footprint is drawn as a round brush" % layer.footprint.lower())
+    if layer.color_source == 'RAMP':
+        out.append("ramp colours are drawn in the High colour")
+    if layer.strong > layer.threshold or layer.min_length > 0:
+        out.append("no hysteresis or minimum length (specks are kept): the compositor cannot "
+                   "follow lines; raise Threshold instead")
+    noisy = [n for n, v in (("paper", layer.paper), ("interruptions", layer.interruptions),
+                            ("colour jitter", layer.color_jitter), ("wobble", layer.wobble),
+                            ("wobble rotation", layer.wobble_rotation)) if v > 0]
+    if noisy:
+        out.append("%s stay%s on the Python stage" % (", ".join(noisy), "s" if len(noisy) == 1 else ""))
+    return out
+
+
+def is_set_up(scene):
+    return bool(scene.get(SCENE_KEY))
+
+
+# --------------------------------------------------------------------------
+# settings -> node values
+
+
+def _height_100(scene):
+    return int(scene.render.resolution_y)
+
+
+def descriptor_values(scene):
+    """(build steps, {input: value}) of the descriptor node."""
+    settings = descriptor_frames.DescriptorSettings.from_scene(scene)
+    settings.pixel_scale = 1.0
+    h = _height_100(scene)
+    steps = settings.iterations_for(h)
+    return steps, {"Foreshortening": settings.foreshortening, "Iterations": float(steps),
+                   "Reference Height": float(h),
+                   "Silhouette Threshold": core_descriptor.DEFAULT_SILHOUETTE_THRESHOLD,
+                   "Crease Angle": core_descriptor.DEFAULT_CREASE_ANGLE}
+
+
+def _linear(c):
+    """Display sRGB (the panel's colours) to the compositor's scene-linear."""
+    return [((v / 12.92) if v <= 0.04045 else ((v + 0.055) / 1.055) ** 2.4) for v in c]
+
+
+def layer_values(scene, layer):
+    """(build params, {input: value}) of one line layer's node."""
+    spec = layer.to_spec()
+    h = _height_100(scene)
+    steps = spec.effective_iterations(h, 1.0)
+    colour = "render" if layer.color_source == 'RENDER' else "fixed"
+    params = groups.lines_params(layer.kind, layer.samples, steps, colour)
+    rgb = layer.ramp_high if layer.color_source == 'RAMP' else layer.color
+    values = {"Iterations": float(params["steps"]), "Reference Height": float(h),
+              "Threshold": float(spec.threshold) * spec.reference_height,
+              "Size": float(layer.size), "Colour": _linear(rgb) + [1.0],
+              "Opacity": float(layer.opacity)}
+    return params, values
+
+
+# --------------------------------------------------------------------------
+# the tree
+
+
+def _ours(tree, role=None):
+    return [n for n in tree.nodes if n.get(NODE_KEY) and (role is None or n.get(NODE_KEY) == role)]
+
+
+def _frame(tree):
+    fr = next((n for n in _ours(tree, "frame")), None)
+    if fr is None:
+        fr = tree.nodes.new('NodeFrame')
+        fr[NODE_KEY] = "frame"
+        fr.label = FRAME_LABEL + " (made by Set Up Expressive Compositing; edit the layers in the Expressive panel)"
+        fr.label_size = 14
+    return fr
+
+
+def _set_inputs(node, values):
+    for name, v in values.items():
+        sock = node.inputs.get(name)
+        if sock is None:
+            continue
+        if isinstance(v, list):
+            if list(sock.default_value)[:len(v)] != v:
+                sock.default_value = v
+        elif sock.default_value != v:
+            sock.default_value = v
+
+
+def _render_layers(tree, scene, out):
+    """The Render Layers node that feeds the output (the user's), else any, else a new one of ours."""
+    upstream = set()
+    todo = [out] if out is not None else []
+    while todo:
+        n = todo.pop()
+        for s in n.inputs:
+            for link in s.links:
+                if link.from_node not in upstream:
+                    upstream.add(link.from_node)
+                    todo.append(link.from_node)
+    rls = [n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers']
+    for n in rls:
+        if n in upstream:
+            return n
+    if rls:
+        return rls[0]
+    rl = tree.nodes.new('CompositorNodeRLayers')
+    rl[NODE_KEY] = "render_layers"
+    rl.location = (-600, 300)
+    return rl
+
+
+def _output(tree):
+    if compat.IS_5:
+        out = next((n for n in tree.nodes if n.bl_idname == 'NodeGroupOutput'), None)
+        if out is None:
+            if not any(i.in_out == 'OUTPUT' for i in tree.interface.items_tree
+                       if getattr(i, "item_type", 'SOCKET') == 'SOCKET'):
+                tree.interface.new_socket("Image", in_out='OUTPUT', socket_type='NodeSocketColor')
+            out = tree.nodes.new('NodeGroupOutput')
+            out[NODE_KEY] = "output"
+        return out
+    out = next((n for n in tree.nodes if n.bl_idname == 'CompositorNodeComposite'), None)
+    if out is None:
+        out = tree.nodes.new('CompositorNodeComposite')
+        out[NODE_KEY] = "output"
+    return out
+
+
+def setup(scene):
+    """Set the scene up (see the module docstring). Returns a dict: ``tree``,
+    ``descriptor`` (node), ``lines`` (nodes), ``created`` (whether the tree is
+    new), ``views`` (3D views whose viewport compositor was turned on) and
+    ``warnings``. Raises :class:`SetupError` on a scene that cannot work."""
+    errors = [m for level, m in check(scene) if level == 'ERROR' and "pass" not in m]
+    if errors:
+        raise SetupError(errors[0])
+    vl = render_layer(scene)
+    vl.use_pass_normal = True
+    vl.use_pass_z = True
+    tree, out, created = compat.ensure_compositor_tree(scene)
+    if out is None:
+        out = _output(tree)
+    scene[SCENE_KEY] = 1
+    rl = _render_layers(tree, scene, out)
+    result = sync(scene, tree=tree, out=out, rl=rl)
+    result["created"] = created
+    result["views"] = enable_viewport_compositor()
+    result["warnings"] = [m for level, m in check(scene) if level == 'WARNING']
+    return result
+
+
+def sync(scene, tree=None, out=None, rl=None):
+    """Write the panel's settings into our nodes (adding, rebuilding or
+    removing our own nodes as the layers require). Cheap when nothing
+    changed. Returns ``{"tree", "descriptor", "lines"}``, or None when the
+    scene is not set up."""
+    if not is_set_up(scene):
+        return None
+    tree = tree or compat.compositor_tree(scene)
+    if tree is None:
+        return None
+    out = out or _output(tree)
+    rl = rl or _render_layers(tree, scene, out)
+    frame = _frame(tree)
+
+    steps, dvalues = descriptor_values(scene)
+    dnode = next(iter(_ours(tree, "descriptor")), None)
+    if dnode is None:
+        dnode = tree.nodes.new('CompositorNodeGroup')
+        dnode[NODE_KEY] = "descriptor"
+        dnode.parent = frame
+        dnode.location = (rl.location.x + 300, rl.location.y - 400)
+    want = groups.descriptor_params(steps)
+    if dnode.node_tree is None or _params_of(dnode.node_tree) != want:
+        dnode.node_tree = groups.ensure_descriptor_group(steps)
+    dnode.label = "Expressive Descriptor"
+    _link(tree, rl.outputs["Normal"], dnode.inputs["Normal"])
+    _link(tree, rl.outputs["Depth"], dnode.inputs["Depth"])
+    _set_inputs(dnode, dvalues)
+
+    # the chain of line nodes, just before the output
+    old = sorted(_ours(tree, "lines"), key=lambda n: n.get("expressive_layer", 0))
+    first_in = old[0].inputs["Image"] if old else None
+    if first_in is not None and first_in.links:
+        source = first_in.links[0].from_socket
+    elif out.inputs[0].links:
+        source = out.inputs[0].links[0].from_socket
+    else:
+        source = rl.outputs["Image"]
+    layers = ([l for l in scene.expressive.line_layers if l.enabled]
+              if groups.lines_supported() else [])
+    nodes = []
+    for i, layer in enumerate(layers):
+        node = old[i] if i < len(old) else None
+        if node is None:
+            node = tree.nodes.new('CompositorNodeGroup')
+            node[NODE_KEY] = "lines"
+            node.parent = frame
+        node["expressive_layer"] = i
+        params, values = layer_values(scene, layer)
+        if node.node_tree is None or _params_of(node.node_tree) != params:
+            node.node_tree = groups.ensure_lines_group(params["kind"], params["samples"],
+                                                       params["steps"], params["colour"])
+        node.label = "Expressive Lines: %s" % layer.name
+        node.location = (out.location.x - 260 * (len(layers) - i) - 40, out.location.y - 500)
+        _set_inputs(node, values)
+        d = dnode.outputs
+        for name in ("k1", "k2", "Direction 1", "Mean", "Conductance", "Silhouette", "Valid"):
+            _link(tree, d[name], node.inputs[name])
+        _link(tree, rl.outputs["Depth"], node.inputs["Depth"])
+        _link(tree, rl.outputs["Normal"], node.inputs["Normal"])
+        nodes.append(node)
+    for node in old[len(layers):]:          # ours only: layers removed or disabled
+        tree.nodes.remove(node)
+    prev = source
+    for node in nodes:
+        _link(tree, prev, node.inputs["Image"])
+        prev = node.outputs["Image"]
+    if nodes or old:
+        _link(tree, prev, out.inputs[0])
+    return {"tree": tree, "descriptor": dnode, "lines": nodes}
+
+
+def _params_of(tree):
+    import json
+    from .. import node_builder
+    try:
+        return json.loads(tree.get(node_builder.PARAMS_KEY, "{}"))
+    except ValueError:
+        return None
+
+
+def _link(tree, src, dst):
+    if dst.links and dst.links[0].from_socket == src:
+        return
+    tree.links.new(src, dst)
+
+
+def enable_viewport_compositor():
+    """Turn the viewport compositor on in every open 3D view (EEVEE shows the
+    lines live there). Returns how many views were changed."""
+    n = 0
+    wm = bpy.context.window_manager
+    for win in (wm.windows if wm else []):
+        for area in win.screen.areas:
+            if area.type != 'VIEW_3D':
+                continue
+            for space in area.spaces:
+                if space.type == 'VIEW_3D' and space.shading.use_compositor != 'ALWAYS':
+                    space.shading.use_compositor = 'ALWAYS'
+                    n += 1
+    return n
+
+
+def remove(scene):
+    """Take our nodes out again (the user's nodes and links stay), and put the
+    link into the output back on what fed our chain."""
+    tree = compat.compositor_tree(scene)
+    if tree is not None:
+        lines = sorted(_ours(tree, "lines"), key=lambda n: n.get("expressive_layer", 0))
+        out = next((n for n in tree.nodes if n.bl_idname in ('NodeGroupOutput', 'CompositorNodeComposite')),
+                   None)
+        if lines and lines[0].inputs["Image"].links and out is not None:
+            src = lines[0].inputs["Image"].links[0].from_socket
+            tree.links.new(src, out.inputs[0])
+        for n in _ours(tree):
+            if n.get(NODE_KEY) not in ("output", "render_layers"):
+                tree.nodes.remove(n)
+    if SCENE_KEY in scene:
+        del scene[SCENE_KEY]

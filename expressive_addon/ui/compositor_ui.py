@@ -1,0 +1,96 @@
+"""Set Up Expressive Compositing: the operator and its panel."""
+
+import bpy
+
+from ..blender.compositor import groups, live, setup
+
+
+class EXPRESSIVE_OT_setup_compositing(bpy.types.Operator):
+    """Add the Expressive descriptor and one lines node per line layer to this scene's
+    compositor, before its output, and turn on the passes and the viewport compositor. Your
+    own nodes and links stay as they are; F12, Ctrl+F12 and blender -b then render the lines
+    inside every frame, with no add-on needed on the render machine"""
+    bl_idname = "expressive.setup_compositing"
+    bl_label = "Set Up Expressive Compositing"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def execute(self, context):
+        scene = context.scene
+        try:
+            res = setup.setup(scene)
+        except setup.SetupError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
+        live._last.pop(scene.as_pointer(), None)
+        for w in res["warnings"]:
+            self.report({'WARNING'}, w)
+        self.report({'INFO'}, "Expressive compositing: descriptor and %d line node(s) in %s%s" % (
+            len(res["lines"]), "a new compositor tree" if res["created"] else "your compositor tree",
+            "; viewport compositor on in %d view(s)" % res["views"] if res["views"] else ""))
+        return {'FINISHED'}
+
+
+class EXPRESSIVE_OT_remove_compositing(bpy.types.Operator):
+    """Take the Expressive nodes out of this scene's compositor again (your nodes stay) and let
+    the output read what fed them"""
+    bl_idname = "expressive.remove_compositing"
+    bl_label = "Remove Expressive Compositing"
+    bl_options = {'REGISTER', 'UNDO'}
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None and setup.is_set_up(context.scene)
+
+    def execute(self, context):
+        setup.remove(context.scene)
+        self.report({'INFO'}, "Expressive nodes removed from the compositor")
+        return {'FINISHED'}
+
+
+class EXPRESSIVE_PT_compositing(bpy.types.Panel):
+    bl_space_type = 'PROPERTIES'
+    bl_region_type = 'WINDOW'
+    bl_context = "render"
+    bl_label = "Compositor"
+    bl_idname = "EXPRESSIVE_PT_compositing"
+    bl_parent_id = "EXPRESSIVE_PT_main"
+
+    def draw(self, context):
+        layout = self.layout
+        scene = context.scene
+        on = setup.is_set_up(scene)
+        col = layout.column(align=True)
+        if on:
+            col.label(text="Lines and descriptor render inside every frame", icon='CHECKMARK')
+        else:
+            col.label(text="Render the lines inside Blender's own frames:", icon='NODE_COMPOSITING')
+        for level, msg in setup.check(scene):
+            col.label(text=msg if len(msg) < 90 else msg[:87] + "...",
+                      icon='ERROR' if level == 'ERROR' else 'INFO')
+        row = layout.row(align=True)
+        row.operator(EXPRESSIVE_OT_setup_compositing.bl_idname,
+                     text="Update Expressive Compositing" if on else None, icon='NODE_COMPOSITING')
+        if on:
+            row.operator(EXPRESSIVE_OT_remove_compositing.bl_idname, text="", icon='X')
+        if not groups.lines_supported():
+            layout.label(text="Blender 4.5: compositor lines need 5.x (descriptor only)", icon='INFO')
+
+
+CLASSES = (EXPRESSIVE_OT_setup_compositing, EXPRESSIVE_OT_remove_compositing,
+           EXPRESSIVE_PT_compositing)
+
+_register, _unregister = bpy.utils.register_classes_factory(CLASSES)
+
+
+def register():
+    _register()
+    live.register()
+
+
+def unregister():
+    live.unregister()
+    _unregister()
