@@ -9,7 +9,10 @@
 // is enabled on the worker: its per-frame work (descriptor refresh before each
 // frame, descriptor EXRs after each frame) runs in Blender's own render
 // handlers, driven by the scene's Expressive settings saved in the .blend. The
-// workers need the extension installed and enabled (docs/farms.md).
+// workers need the extension installed and enabled (docs/farms.md), except for
+// scenes set up with "Set Up Expressive Compositing": their lines are node
+// groups in the .blend, so stock workers and Flamenco's stock "Simple Blender
+// Render" job type render them (or this one with check_extension off).
 
 const JOB_TYPE = {
     label: "Expressive Render",
@@ -29,7 +32,8 @@ const JOB_TYPE = {
           description: "Override the scene's resolution percentage (0 keeps the scene's)" },
         { key: "check_extension", type: "bool", default: true, visible: "submission",
           description: "Fail the task when the Expressive Rendering extension is not enabled "
-              + "on the worker, instead of rendering without it" },
+              + "on the worker, instead of rendering without it. Turn it off for scenes set up "
+              + "for the compositor (Set Up Expressive Compositing), which need no extension" },
 
         // render_output_root + add_path_components determine render_output_path.
         { key: "render_output_root", type: "string", subtype: "dir_path", required: true,

@@ -1,6 +1,7 @@
 """The "Expressive Lines (Compositor)" group against the Python lines core.
 
-For every line kind, the group's profiles (offset, height, curvature,
+For every line kind (and two of them on the GPU device too, the code the
+viewport compositor runs), the group's profiles (offset, height, curvature,
 validity) on small analytic frames are compared with ``lines.features``,
 ``lines.singularity`` and ``lines.extract_profiles`` on the same inputs,
 and its ink layer with ``brushes.profile_ink`` of the NumPy profiles.
@@ -77,10 +78,11 @@ def test_lines_group_refuses_4_5_clearly():
 
 
 @pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
-@pytest.mark.parametrize("kind,iterations", [("contour", 0), ("contour", 3), ("surface_edge", 2),
-                                             ("luminance_edge", 2), ("ridge", 0), ("valley", 0),
-                                             ("inflection", 2)])
-def test_profiles_and_ink_match_numpy(kind, iterations):
+@pytest.mark.parametrize("kind,iterations,device", [
+    ("contour", 0, 'CPU'), ("contour", 3, 'CPU'), ("surface_edge", 2, 'CPU'),
+    ("luminance_edge", 2, 'CPU'), ("ridge", 0, 'CPU'), ("valley", 0, 'CPU'), ("inflection", 2, 'CPU'),
+    ("contour", 3, 'GPU'), ("ridge", 0, 'GPU')])     # 'GPU': what the viewport compositor runs
+def test_profiles_and_ink_match_numpy(kind, iterations, device):
     n, depth, img = _scene_maps()
     k = 4
     desc, p = _reference(kind, n, depth, img, iterations, k)
@@ -89,7 +91,7 @@ def test_profiles_and_ink_match_numpy(kind, iterations):
               "Mean": desc.mean, "Conductance": desc.conductance, "Silhouette": desc.silhouette,
               "Valid": desc.valid.astype(np.float32)}
     outs = ["Offset", "Height", "Curvature", "Profile Valid"]
-    res = ce.evaluate(groups.LINES, inputs, outs, size=(W, H), camera=True,
+    res = ce.evaluate(groups.LINES, inputs, outs, size=(W, H), camera=True, device=device,
                       params=groups.lines_params(kind, k, iterations),
                       values={"Iterations": float(iterations), "Size": 2.5})
     pv = res["Profile Valid"] > 0.5
