@@ -287,3 +287,19 @@ def test_half_resolution_draws_the_same_lines(tmp_path):
     print("line overlap 50 %% vs 100 %%: IoU %.3f (%d / %d line pixels)" % (iou, a.sum(), b.sum()))
     assert a.sum() > 200
     assert iou > 0.5
+
+
+def test_importance_modes_drive_the_descriptor_input():
+    sc = _scene()
+    st = sc.expressive
+    st.importance_mode = 'DEPTH'
+    st.focus_distance, st.focus_falloff = 4.2, 0.5
+    res = setup.setup(sc)
+    sock = res["descriptor"].inputs["Importance"]
+    src = sock.links[0].from_node
+    assert src.get(setup.NODE_KEY) == "importance_DEPTH"
+    assert src.inputs["Focus Distance"].default_value == pytest.approx(4.2)
+    st.importance_mode = 'NONE'
+    live.refresh(sc)
+    assert not sock.links and sock.default_value == 1.0
+    assert not [n for n in res["tree"].nodes if str(n.get(setup.NODE_KEY, "")).startswith("importance")]

@@ -176,3 +176,13 @@ def test_rendered_sphere_rotated_camera_matches_numpy():
     res = dict(zip(FIELDS, planes))
     _compare(res, ref)
     assert ref["_ref"].valid.sum() > 300
+
+
+def test_importance_from_depth_group_matches_numpy():
+    from expressive_addon.core import importance
+    n, depth, hit = _sphere_maps()
+    res = ce.evaluate("Expressive Importance From Depth (Compositor)", {"Depth": depth}, ["Importance"],
+                      size=(48, 40), values={"Focus Distance": 4.5, "Falloff": 0.4})
+    ref = importance.from_depth(np.where(hit, depth, np.inf), 4.5, 0.4)
+    assert ref.max() == 1.0 and ref[hit].min() < 0.2
+    assert np.abs(res["Importance"] - ref).max() < 1e-5

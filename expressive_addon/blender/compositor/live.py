@@ -20,7 +20,9 @@ _last = {}
 
 def signature(scene):
     st = scene.expressive
-    parts = [st.foreshortening, st.iterations, st.descriptor_scale, scene.render.resolution_y]
+    parts = [st.foreshortening, st.iterations, st.descriptor_scale, scene.render.resolution_y,
+             st.importance_mode, st.focus_distance, st.focus_falloff,
+             st.importance_image.name if st.importance_image else None]
     for l in st.line_layers:
         parts.append(tuple(tuple(v) if hasattr(v, "__len__") and not isinstance(v, str) else v
                            for v in (getattr(l, f) for f in _LAYER_FIELDS)))

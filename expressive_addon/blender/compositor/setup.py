@@ -87,9 +87,9 @@ def check(scene):
         for msg in layer_limits(l):
             out.append(('WARNING', "Layer %r: %s" % (l.name, msg)))
     st = scene.expressive
-    if st.importance_mode != 'NONE':
-        out.append(('WARNING', "Importance (%s) is not in the compositor descriptor yet: it "
-                               "diffuses every pixel fully" % st.importance_mode.title()))
+    if st.importance_mode == 'IMAGE' and st.importance_image is None:
+        out.append(('WARNING', "Importance is Image but no image is chosen: every pixel is "
+                               "diffused fully"))
     return out
 
 
@@ -279,6 +279,7 @@ def sync(scene, tree=None, out=None, rl=None):
     _link(tree, rl.outputs["Normal"], dnode.inputs["Normal"])
     _link(tree, rl.outputs["Depth"], dnode.inputs["Depth"])
     _set_inputs(dnode, dvalues)
+    _importance(scene, tree, frame, rl, dnode)
 
     # the chain of line nodes, just before the output
     old = sorted(_ours(tree, "lines"), key=lambda n: n.get("expressive_layer", 0))
@@ -321,6 +322,55 @@ def sync(scene, tree=None, out=None, rl=None):
     if nodes or old:
         _link(tree, prev, out.inputs[0])
     return {"tree": tree, "descriptor": dnode, "lines": nodes}
+
+
+IMPORTANCE_GROUP = "Expressive Importance From Depth (Compositor)"
+
+
+def _importance(scene, tree, frame, rl, dnode):
+    """The descriptor's Importance input from the panel's mode: a focus-depth
+    group (Focus Distance), the red channel of an image (Image), or nothing."""
+    from .. import node_builder
+    st = scene.expressive
+    mode = st.importance_mode if not (st.importance_mode == 'IMAGE' and st.importance_image is None) \
+        else 'NONE'
+    for n in _ours(tree):
+        if n.get(NODE_KEY, "").startswith("importance") and \
+                not n.get(NODE_KEY).startswith("importance_" + mode):
+            tree.nodes.remove(n)
+    sock = dnode.inputs["Importance"]
+    if mode == 'NONE':
+        for link in list(sock.links):
+            tree.links.remove(link)
+        sock.default_value = 1.0
+        return
+    role = "importance_" + mode
+    node = next(iter(_ours(tree, role)), None)
+    if node is None:
+        if mode == 'DEPTH':
+            node = tree.nodes.new('CompositorNodeGroup')
+            node.node_tree = node_builder.ensure_group(IMPORTANCE_GROUP)
+        else:
+            node = tree.nodes.new('CompositorNodeImage')
+        node[NODE_KEY] = role
+        node.parent = frame
+        node.location = (dnode.location.x - 250, dnode.location.y - 250)
+    if mode == 'DEPTH':
+        node.label = "Expressive Importance"
+        _link(tree, rl.outputs["Depth"], node.inputs["Depth"])
+        _set_inputs(node, {"Focus Distance": float(st.focus_distance), "Falloff": float(st.focus_falloff)})
+        _link(tree, node.outputs["Importance"], sock)
+    else:
+        if node.image != st.importance_image:
+            node.image = st.importance_image
+        sep = next(iter(_ours(tree, "importance_IMAGE_red")), None)
+        if sep is None:
+            sep = tree.nodes.new('CompositorNodeSeparateColor')
+            sep[NODE_KEY] = "importance_IMAGE_red"
+            sep.parent = frame
+            sep.location = (node.location.x + 150, node.location.y)
+        _link(tree, node.outputs["Image"], sep.inputs[0])
+        _link(tree, sep.outputs["Red"], sock)
 
 
 def _params_of(tree):
