@@ -47,8 +47,9 @@ import numpy as np  # noqa: E402
 import _machine  # noqa: E402
 import lines as lines_bench  # noqa: E402
 import expressive_addon  # noqa: E402
-from expressive_addon.blender import compat, passes  # noqa: E402
-from expressive_addon.blender.compositor import groups, setup  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.passes_io import passes
+from expressive_addon.blender.compositor import groups, setup
 from expressive_addon.core import descriptor, line_layers  # noqa: E402
 
 

@@ -125,7 +125,8 @@ def render_frames(scene, size, frames, samples, folder):
 def our_layers(scene, shots):
     """{preset name: [(spec, {frame: alpha})]} for every shipped preset with lines,
     and the seconds each preset's layers took per frame (median)."""
-    from expressive_addon.blender import lines_stage, presets
+    from expressive_addon.blender.lines import lines_stage
+    from expressive_addon.blender.pipeline import presets
     result, seconds = {}, {}
     for name, path in sorted(presets.shipped().items()):
         per_frame, times = {}, []
@@ -231,7 +232,7 @@ def sample_photos(folder):
         from skimage import data
     except ImportError:
         return []
-    from expressive_addon.blender import images
+    from expressive_addon.blender.passes_io import images
     out = []
     for name in ("chelsea", "coffee", "astronaut"):
         img = np.asarray(getattr(data, name)(), np.float32) / 255.0

@@ -60,7 +60,8 @@ import bpy  # noqa: E402
 import _machine  # noqa: E402
 import lines_flow as lf  # noqa: E402
 from demo_blend import build_demos as bd  # noqa: E402
-from expressive_addon.blender import compat, passes  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.passes_io import passes
 from expressive_addon.core import descriptor as desc  # noqa: E402
 
 FOOTPRINT = 10.0

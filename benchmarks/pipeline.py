@@ -107,9 +107,12 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 from demo_blend import build_demos, render_gallery  # noqa: E402
-from expressive_addon.blender import (  # noqa: E402
-    colour, compat, descriptor_frames, exr, lines_stage, materials, node_builder,
-    passes, raster)
+from expressive_addon.blender.shading import colour, materials
+from expressive_addon.blender import compat
+from expressive_addon.blender.descriptor import descriptor_frames
+from expressive_addon.blender.passes_io import exr, passes, raster
+from expressive_addon.blender.lines import lines_stage
+from expressive_addon.blender.nodes import node_builder
 from expressive_addon.core import line_layers  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))

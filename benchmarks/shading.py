@@ -60,8 +60,10 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 from demo_blend import build_demos  # noqa: E402
-from expressive_addon.blender import (  # noqa: E402
-    compat, descriptor_frames, gpu_descriptor, materials, raster)
+from expressive_addon.blender import compat
+from expressive_addon.blender.descriptor import descriptor_frames, gpu_descriptor
+from expressive_addon.blender.shading import materials
+from expressive_addon.blender.passes_io import raster
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _machine  # noqa: E402
@@ -154,7 +156,7 @@ def prepass(scene, settings, backends, repeats):
 
 def uses_osl(style_id):
     group_name, _st = materials.style_by_id(style_id)
-    from expressive_addon.blender import node_builder
+    from expressive_addon.blender.nodes import node_builder
     return materials._uses_osl(node_builder.ensure_group(group_name))
 
 

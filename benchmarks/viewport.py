@@ -45,8 +45,10 @@ import mathutils  # noqa: E402
 import numpy as np  # noqa: E402
 
 from _machine import cpu_model, load_average, log, quiet_stdout  # noqa: E402
-from expressive_addon.blender import (compat, descriptor_backend, descriptor_frames,  # noqa: E402
-                                      gpu_descriptor, raster, viewport)
+from expressive_addon.blender import compat
+from expressive_addon.blender.descriptor import descriptor_backend, descriptor_frames, gpu_descriptor
+from expressive_addon.blender.passes_io import raster
+from expressive_addon.blender.pipeline import viewport
 from expressive_addon.core import camera as core_camera  # noqa: E402
 
 

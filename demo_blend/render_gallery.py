@@ -50,8 +50,11 @@ import numpy as np  # noqa: E402
 from mathutils import Vector  # noqa: E402
 
 from demo_blend import animation, build_demos  # noqa: E402
-from expressive_addon.blender import (colour, compat, descriptor_frames, exr, images,  # noqa: E402
-                                      lines_stage, materials, passes)
+from expressive_addon.blender.shading import colour, materials
+from expressive_addon.blender import compat
+from expressive_addon.blender.descriptor import descriptor_frames
+from expressive_addon.blender.passes_io import exr, images, passes
+from expressive_addon.blender.lines import lines_stage
 from expressive_addon.core import aov, descriptor, visualise  # noqa: E402
 from expressive_addon.core.line_layers import LayerSpec  # noqa: E402
 
@@ -380,7 +383,7 @@ def preset_line_layers(scene, preset_path, inputs_of):
     and ``lines_stage.draw`` on ``inputs_of(settings)``. Returns
     ``(preset, settings, [(spec, RGBA premultiplied)])``; empty for a preset
     without lines. The scene needs the add-on registered."""
-    from expressive_addon.blender import presets
+    from expressive_addon.blender.pipeline import presets
     preset = presets.load(preset_path)
     presets.apply(scene, preset, [])
     settings = lines_stage.LinesSettings.from_scene(scene)
@@ -395,7 +398,7 @@ def render_scan_extras(scene, frame, out_dir, blend_path, percentage, samples, l
     import tempfile
     import expressive_addon
     from expressive_addon import cli
-    from expressive_addon.blender import presets
+    from expressive_addon.blender.pipeline import presets
     written = []
     registered_here = not expressive_addon._registered
     if registered_here:

@@ -12,7 +12,8 @@ _registered = []
 
 def _modules():
     from .ui import properties, operators, line_operators, preset_ui, panels, compositor_ui
-    from .blender import render_hooks, frame_refresh, shape_picking, viewport
+    from .blender.pipeline import render_hooks, frame_refresh, viewport
+    from .blender.shading import shape_picking
     return (properties, operators, line_operators, preset_ui, panels, compositor_ui, render_hooks,
             frame_refresh, shape_picking, viewport)
 

@@ -196,7 +196,8 @@ def _render_command(args):
 
 def _prepare(scene, args):
     """Validate and configure the scene; returns (scene, frames, folder). Raises BadInput."""
-    from .blender import compat, export, passes
+    from .blender import compat
+    from .blender.passes_io import export, passes
 
     if args.engine is not None:
         scene.render.engine = compat.normalise_engine(args.engine)
@@ -243,7 +244,7 @@ def _prepare(scene, args):
 
 
 def _apply_preset(scene, name):
-    from .blender import presets
+    from .blender.pipeline import presets
     try:
         if name.lower().endswith(".json"):
             path = name
@@ -264,7 +265,8 @@ def _apply_preset(scene, name):
 def _render_lines_frames(scene, frames, folder, overwrite):
     """Frames through the lines stage: render passes + beauty, lines, composite."""
     import bpy
-    from .blender import lines_stage, passes
+    from .blender.lines import lines_stage
+    from .blender.passes_io import passes
 
     try:
         settings = lines_stage.LinesSettings.from_scene(scene)

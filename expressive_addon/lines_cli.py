@@ -194,7 +194,7 @@ def _pick(a, names, wanted):
 
 def load_frame(args, frame):
     """The :class:`core.line_layers.FrameInputs` of one frame of the sequences."""
-    from .blender import colour
+    from .blender.shading import colour
     normal = depth = color = None
     if args.passes:
         path = frame_file(args.passes, frame)
@@ -256,7 +256,8 @@ def _check_layers(specs, args):
 
 
 def run(args, out, err):
-    from .blender import export, lines_stage
+    from .blender.passes_io import export
+    from .blender.lines import lines_stage
     try:
         inputs = [p for p in (args.passes, args.beauty, args.normal, args.depth) if p]
         if not inputs:

@@ -14,7 +14,8 @@ import tempfile
 import bpy
 import numpy as np
 
-from expressive_addon.blender import compat, exr
+from expressive_addon.blender import compat
+from expressive_addon.blender.passes_io import exr
 
 
 def image_from_array(name, a):
@@ -87,7 +88,7 @@ def evaluate(group_name, inputs, outputs, *, size, device='CPU', values=None, pa
         cam = bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera"))
         sc.collection.objects.link(cam)
         sc.camera = cam
-    from expressive_addon.blender import node_builder
+    from expressive_addon.blender.nodes import node_builder
     group = node_builder.ensure_group(group_name, params=params)
     tree, out, _ = compat.ensure_compositor_tree(sc)
     for n in [n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers']:

@@ -31,7 +31,7 @@ def build(output, overwrite=False):
     if ROOT not in sys.path:
         sys.path.insert(0, ROOT)
     import bpy
-    from expressive_addon.blender import asset_library
+    from expressive_addon.blender.shading import asset_library
     bpy.ops.wm.read_factory_settings(use_empty=True)
     names = asset_library.write_library(output, overwrite=overwrite)
     return os.path.abspath(output), names

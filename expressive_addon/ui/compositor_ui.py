@@ -3,6 +3,7 @@
 import bpy
 
 from ..blender.compositor import groups, live, setup
+from .panels import _RenderPanel
 
 
 class EXPRESSIVE_OT_setup_compositing(bpy.types.Operator):
@@ -51,10 +52,7 @@ class EXPRESSIVE_OT_remove_compositing(bpy.types.Operator):
         return {'FINISHED'}
 
 
-class EXPRESSIVE_PT_compositing(bpy.types.Panel):
-    bl_space_type = 'PROPERTIES'
-    bl_region_type = 'WINDOW'
-    bl_context = "render"
+class EXPRESSIVE_PT_compositing(_RenderPanel, bpy.types.Panel):
     bl_label = "Compositor"
     bl_idname = "EXPRESSIVE_PT_compositing"
     bl_parent_id = "EXPRESSIVE_PT_main"

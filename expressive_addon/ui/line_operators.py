@@ -6,8 +6,10 @@ import time
 import bpy
 from bpy.props import EnumProperty
 
-from ..blender import (descriptor_frames, export, exr, images, lines_compositor, lines_stage,
-                       passes)
+from ..blender.descriptor import descriptor_frames
+from ..blender.passes_io import export, exr, images, passes
+from ..blender.compositor import lines_compositor
+from ..blender.lines import lines_stage
 from .frame_job import FrameJob
 from .properties import LINE_KINDS
 
@@ -279,7 +281,7 @@ class EXPRESSIVE_OT_render_key(bpy.types.Operator):
                 and EXPRESSIVE_OT_render_lines.poll(context))
 
     def invoke(self, context, event):
-        from ..blender import viewport
+        from ..blender.pipeline import viewport
         viewport.release(context.scene)  # the render reads the camera descriptor, not the view's
         if not self._active(context):
             return {'PASS_THROUGH'}     # Blender's F12 / Ctrl+F12 keymap item runs

@@ -5,8 +5,12 @@ import bpy
 import time
 
 from .frame_job import FrameJob
-from ..blender import (compat, descriptor_frames, export, exr, hybrid, materials, node_builder,
-                       passes, render_hooks)
+from ..blender import compat
+from ..blender.descriptor import descriptor_frames, hybrid
+from ..blender.passes_io import export, exr, passes
+from ..blender.shading import materials
+from ..blender.nodes import node_builder
+from ..blender.pipeline import render_hooks
 
 
 def _export_args(scene):
@@ -232,7 +236,7 @@ expressive_dir2, for Attribute nodes in materials"""
         return True
 
     def execute(self, context):
-        from ..blender import object_curvature
+        from ..blender.descriptor import object_curvature
         t0 = time.perf_counter()
         set_follow = self.properties.is_property_set("follow_animation")
         depsgraph = context.evaluated_depsgraph_get()
@@ -313,7 +317,8 @@ in camera view"""
             layout.prop(self, name)
 
     def execute(self, context):
-        from ..blender import shape_picking, viewport
+        from ..blender.shading import shape_picking
+        from ..blender.pipeline import viewport
         viewport.release(context.scene)     # pick from the camera's descriptor, not a view's
         alpha = (self.curvature_scale if self.properties.is_property_set("curvature_scale")
                  else None)
@@ -348,7 +353,7 @@ in camera view"""
     def _pixel_at(self, context, mouse_x, mouse_y):
         """(pixel, message): the render pixel under window point (mouse_x, mouse_y), or
         (None, why not)."""
-        from ..blender import shape_picking
+        from ..blender.shading import shape_picking
         size = shape_picking.descriptor_size()
         if size is None:
             return None, "No descriptor image: run Compute Descriptor first"
@@ -378,7 +383,7 @@ in camera view"""
                       "in camera view")
 
     def invoke(self, context, event):
-        from ..blender import shape_picking
+        from ..blender.shading import shape_picking
         if context.window is None or context.area is None:
             return self.execute(context)
         size = shape_picking.descriptor_size()
@@ -443,7 +448,7 @@ folder and list that folder as an asset library in the Preferences"""
 
     def execute(self, context):
         import os
-        from ..blender import asset_library
+        from ..blender.shading import asset_library
         if not self.directory:
             self.report({'ERROR'}, "Choose a folder for the asset library")
             return {'CANCELLED'}

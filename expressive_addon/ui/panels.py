@@ -29,7 +29,7 @@ class EXPRESSIVE_PT_main(_RenderPanel, bpy.types.Panel):
         if scene.camera is None:
             layout.label(text="The scene has no active camera", icon='ERROR')
         if st.enabled:
-            from ..blender import render_hooks
+            from ..blender.pipeline import render_hooks
             col = layout.column(align=True)
             col.label(text="Each rendered frame: %s" % ", ".join(
                 [s for s, on in (("descriptor refresh", st.refresh_descriptor),
@@ -99,7 +99,7 @@ class EXPRESSIVE_PT_descriptor(_RenderPanel, bpy.types.Panel):
         elif st.importance_mode == 'IMAGE':
             layout.prop(st, "importance_image")
         layout.operator("expressive.compute_descriptor", icon='SHADING_RENDERED')
-        from ..blender import viewport
+        from ..blender.pipeline import viewport
         layout.prop(st, "viewport_descriptor")
         if st.viewport_descriptor:
             layout.prop(st, "viewport_triangle_budget")
@@ -107,7 +107,7 @@ class EXPRESSIVE_PT_descriptor(_RenderPanel, bpy.types.Panel):
         layout.prop(st, "refresh_descriptor")
         layout.prop(st, "descriptor_on_render")
         if st.descriptor_on_render:
-            from ..blender import render_hooks
+            from ..blender.pipeline import render_hooks
             problems = render_hooks.check_render_setup(context.scene)
             for msg in problems:
                 layout.label(text=msg[:1].upper() + msg[1:], icon='ERROR')
@@ -223,7 +223,7 @@ class EXPRESSIVE_PT_lines(_RenderPanel, bpy.types.Panel):
         layout.operator("expressive.render_lines", icon='RENDER_STILL')
         layout.prop(st, "lines_on_render")
         if st.lines_on_render:
-            from ..blender import render_hooks
+            from ..blender.pipeline import render_hooks
             problems = render_hooks.check_render_setup(context.scene)
             for msg in problems:
                 layout.label(text=msg[:1].upper() + msg[1:], icon='ERROR')

@@ -5,7 +5,7 @@ import os
 import bpy
 from bpy.props import BoolProperty, StringProperty
 
-from ..blender import presets
+from ..blender.pipeline import presets
 
 
 class EXPRESSIVE_MT_presets(bpy.types.Menu):

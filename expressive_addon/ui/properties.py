@@ -6,18 +6,18 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
 
 
 def _refresh_descriptor_update(self, context):
-    from ..blender import frame_refresh
+    from ..blender.pipeline import frame_refresh
     frame_refresh.on_toggle(self, context)
 
 
 def _viewport_descriptor_update(self, context):
-    from ..blender import viewport
+    from ..blender.pipeline import viewport
     viewport.on_toggle(self, context)
 
 
 def _enabled_update(self, context):
     """The master toggle turns on the per-frame stages the scene uses, or all of them off."""
-    from ..blender import materials
+    from ..blender.shading import materials
     if self.enabled:
         styled = any(m.get(materials.STYLE_KEY) for m in bpy.data.materials)
         self.refresh_descriptor = styled
@@ -412,12 +412,12 @@ def register():
                     "frame; for renders from the interface enable Render > Lock Interface",
         default=False,
     )
-    from ..blender import object_curvature
+    from ..blender.descriptor import object_curvature
     object_curvature.add_handler()
 
 
 def unregister():
-    from ..blender import object_curvature
+    from ..blender.descriptor import object_curvature
     object_curvature.remove_handler()
     del bpy.types.Object.expressive_follow
     del bpy.types.Scene.expressive

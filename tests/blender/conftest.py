@@ -7,7 +7,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import expressive_addon  # noqa: E402
-from expressive_addon.blender import compat  # noqa: E402
+from expressive_addon.blender import compat
 from bpy_scenes import reset, add_camera, add_sphere, add_light  # noqa: E402
 
 

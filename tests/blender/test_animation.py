@@ -9,7 +9,8 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from demo_blend import animation  # noqa: E402
-from expressive_addon.blender import compat, images  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.passes_io import images
 
 
 def decode_gif(path):

@@ -7,8 +7,10 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import (  # noqa: E402
-    asset_library, compat, images, node_builder, relief_maps)
+from expressive_addon.blender.shading import asset_library, relief_maps
+from expressive_addon.blender import compat
+from expressive_addon.blender.passes_io import images
+from expressive_addon.blender.nodes import node_builder
 
 from bpy_scenes import reset  # noqa: E402
 

@@ -17,8 +17,9 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from bpy_scenes import add_camera, add_light, add_sphere, reset  # noqa: E402
-from expressive_addon.blender import compat, exr  # noqa: E402
-from expressive_addon.blender.compositor import groups, live, setup  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.passes_io import exr
+from expressive_addon.blender.compositor import groups, live, setup
 
 pytestmark = pytest.mark.usefixtures("registered")
 
@@ -239,7 +240,7 @@ def test_animation_frames_contain_the_lines_in_the_scene_output(tmp_path):
     bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
     _fresh_render(blend, "animation", tmp_path)
     assert sorted(os.listdir(out_dir)) == ["shot_0001.png", "shot_0002.png"]   # no extra files
-    from expressive_addon.blender import images
+    from expressive_addon.blender.passes_io import images
     for name in ("shot_0001.png", "shot_0002.png"):
         img = images.read_image(str(out_dir / name)) if hasattr(images, "read_image") else None
         if img is None:

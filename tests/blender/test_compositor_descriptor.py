@@ -20,7 +20,9 @@ bpy = pytest.importorskip("bpy")
 
 import compositor_eval as ce  # noqa: E402
 from bpy_scenes import add_camera, add_light, add_sphere, reset  # noqa: E402
-from expressive_addon.blender import compat, node_builder, passes  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.nodes import node_builder
+from expressive_addon.blender.passes_io import passes
 from expressive_addon.core import descriptor  # noqa: E402
 
 GROUP = "Expressive Descriptor (Compositor)"

@@ -22,9 +22,9 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import compositor_eval as ce  # noqa: E402
-from expressive_addon.blender import compat  # noqa: E402
-from expressive_addon.blender.compositor import groups  # noqa: E402
-from expressive_addon.core import brushes, descriptor, line_layers, lines  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.compositor import groups
+from expressive_addon.core import brushes, descriptor, line_layers, line_metrics, lines  # noqa: E402
 
 W, H = 64, 48
 B = (slice(2, -2),) * 2
@@ -131,10 +131,5 @@ def test_ink_layer_is_profile_ink_and_lays_over_the_image():
     # (which also draws where the splat ink breaks, between pixels at silhouettes)
     splat = brushes.render(p, "ink", size=2.5, ink_width=1.0, min_height=0.0005)[..., 3]
     a, b = ref > 0.5, splat > 0.5
-    near = a.copy()
-    near[1:] |= a[:-1]
-    near[:-1] |= a[1:]
-    near2 = near.copy()
-    near2[:, 1:] |= near[:, :-1]
-    near2[:, :-1] |= near[:, 1:]
-    assert b.sum() > 100 and (near2 & b).sum() / b.sum() > 0.98
+    near = line_metrics.dilate(a, 1)
+    assert b.sum() > 100 and (near & b).sum() / b.sum() > 0.98

@@ -161,7 +161,7 @@ def test_contact_sheet_shows_every_image_in_chromium(tmp_path):
 def test_check_page_catches_broken_and_blank_images(tmp_path):
     """The browser check itself fails on a missing file and on a uniform image."""
     import numpy as np
-    from expressive_addon.blender import images
+    from expressive_addon.blender.passes_io import images
 
     ramp = np.tile(np.linspace(0, 1, 16, dtype=np.float32)[None, :, None], (8, 1, 3))
     images.write_png(str(tmp_path / "good.png"), ramp)

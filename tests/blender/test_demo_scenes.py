@@ -13,7 +13,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from demo_blend import build_demos as bd  # noqa: E402
-from expressive_addon.blender import compat  # noqa: E402
+from expressive_addon.blender import compat
 
 NAMES = ("relief", "wavy", "turntable", "deforming")
 
@@ -329,7 +329,7 @@ def test_scan_build_is_deterministic_and_turns():
 def test_scan_renders_tiny(tmp_path):
     """A 96x72, 2-sample Cycles render of the scan: the rock fills the middle,
     the background stays around it (infinite depth in the passes)."""
-    from expressive_addon.blender import passes
+    from expressive_addon.blender.passes_io import passes
     scene, rock = build("scan")
     p = passes.render_passes(scene, 1, engine='CYCLES', samples=2, resolution=(96, 72),
                              resolution_percentage=100)

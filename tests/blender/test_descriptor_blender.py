@@ -7,7 +7,8 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import descriptor_frames, exr, export, images, passes  # noqa: E402
+from expressive_addon.blender.descriptor import descriptor_frames
+from expressive_addon.blender.passes_io import exr, export, images, passes
 from expressive_addon.core import aov  # noqa: E402
 
 EXACT = descriptor_frames.DescriptorSettings(foreshortening=1.0, iterations=0, units='WORLD')

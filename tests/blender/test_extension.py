@@ -64,7 +64,7 @@ def test_zip_holds_only_what_users_need(built_zip):
     names = zipfile.ZipFile(built_zip).namelist()
     assert "blender_manifest.toml" in names and "__init__.py" in names
     assert "expressive_addon/core/descriptor.py" in names
-    assert "expressive_addon/blender/passes.py" in names
+    assert "expressive_addon/blender/passes_io/passes.py" in names
     for bad in ("tests/", "demo_blend/", "benchmarks/", "tools/", ".venvs/", ".git", ".ci/"):
         assert not any(n.startswith(bad) for n in names), bad
     assert not any(n.endswith((".pyc", ".blend", ".exr")) for n in names)

@@ -10,8 +10,11 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import expressive_addon  # noqa: E402
-from expressive_addon.blender import (  # noqa: E402
-    compat, descriptor_frames, exr, frame_refresh, images, node_builder, raster)
+from expressive_addon.blender import compat
+from expressive_addon.blender.descriptor import descriptor_frames
+from expressive_addon.blender.passes_io import exr, images, raster
+from expressive_addon.blender.pipeline import frame_refresh
+from expressive_addon.blender.nodes import node_builder
 
 from bpy_scenes import (  # noqa: E402
     reset, add_camera, add_sphere, add_light, emission_probe, raw_output)
@@ -194,7 +197,8 @@ import sys
 sys.path[:0] = [{root!r}]
 import bpy
 import expressive_addon
-from expressive_addon.blender import compat, frame_refresh
+from expressive_addon.blender import compat
+from expressive_addon.blender.pipeline import frame_refresh
 expressive_addon.register()
 before = compat.gpu_is_initialised()
 bpy.ops.wm.open_mainfile(filepath={blend!r})  # as blender -b file.blend -a does

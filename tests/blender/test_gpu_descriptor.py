@@ -32,7 +32,8 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from demo_blend import build_demos  # noqa: E402
-from expressive_addon.blender import descriptor_backend, gpu_descriptor, passes  # noqa: E402
+from expressive_addon.blender.descriptor import descriptor_backend, gpu_descriptor
+from expressive_addon.blender.passes_io import passes
 from expressive_addon.core import descriptor as np_descriptor  # noqa: E402
 
 GPU_OK, GPU_REASON = gpu_descriptor.available()

@@ -7,7 +7,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import hybrid  # noqa: E402
+from expressive_addon.blender.descriptor import hybrid
 
 from bpy_scenes import reset, add_camera, add_light  # noqa: E402
 
@@ -72,7 +72,7 @@ def test_hybrid_warns_without_attributes():
 @pytest.mark.render
 def test_compute_descriptor_operator_hybrid_mode():
     import expressive_addon
-    from expressive_addon.blender import images
+    from expressive_addon.blender.passes_io import images
     expressive_addon.register()
     try:
         scene = _cylinder_scene()

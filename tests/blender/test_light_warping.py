@@ -9,7 +9,11 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import compat, descriptor_frames, node_builder, osl_support, passes  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.descriptor import descriptor_frames
+from expressive_addon.blender.nodes import node_builder
+from expressive_addon.blender.shading import osl_support
+from expressive_addon.blender.passes_io import passes
 from expressive_addon.core import warping  # noqa: E402
 
 from bpy_scenes import emission_probe, raw_output  # noqa: E402

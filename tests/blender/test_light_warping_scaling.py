@@ -13,7 +13,11 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import compat, descriptor_frames, materials, node_builder, passes  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.descriptor import descriptor_frames
+from expressive_addon.blender.shading import materials
+from expressive_addon.blender.nodes import node_builder
+from expressive_addon.blender.passes_io import passes
 from expressive_addon.core import scaling, warping  # noqa: E402
 
 from bpy_scenes import emission_probe, raw_output  # noqa: E402

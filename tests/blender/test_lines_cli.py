@@ -10,7 +10,8 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from expressive_addon import cli, lines_cli  # noqa: E402
-from expressive_addon.blender import compat, images, passes  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.passes_io import images, passes
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -74,7 +75,7 @@ def test_passes_sequence_with_contours_and_ridges(sphere_scene, tmp_path, capsys
     comp = read(out / "lines.0001.png")
     assert np.allclose(comp[0, 0], (1, 1, 1, 1))         # white paper
     # Separate normal and depth files work the same.
-    from expressive_addon.blender import exr
+    from expressive_addon.blender.passes_io import exr
     exr.write_layers(str(tmp_path / "n.0001.exr"), {"normal": p.normal})
     exr.write_layers(str(tmp_path / "d.0001.exr"), {"depth": p.depth})
     out2 = tmp_path / "out2"
@@ -144,7 +145,7 @@ def test_unreadable_footprint_image_is_bad_input(tmp_path, capsys):
 
 
 def test_image_footprint_is_read_once_for_all_frames(tmp_path):
-    from expressive_addon.blender import lines_stage
+    from expressive_addon.blender.lines import lines_stage
     from expressive_addon.core.line_layers import LayerSpec
     brush = tmp_path / "brush.png"
     images.write_png(str(brush), np.linspace(0, 1, 49, dtype=np.float32).reshape(7, 7))

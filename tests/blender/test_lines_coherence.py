@@ -35,7 +35,7 @@ import lines_flow as lf  # noqa: E402
 from bpy_scenes import add_camera, reset  # noqa: E402
 from demo_blend import build_demos as bd  # noqa: E402
 from demo_blend import render_gallery  # noqa: E402
-from expressive_addon.blender import compat  # noqa: E402
+from expressive_addon.blender import compat
 from expressive_addon.core import line_metrics as lm  # noqa: E402
 
 SIZE = (320, 240)

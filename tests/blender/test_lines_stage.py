@@ -10,7 +10,9 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import compat, lines_compositor, lines_stage  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.compositor import lines_compositor
+from expressive_addon.blender.lines import lines_stage
 from bpy_scenes import reset, add_camera, add_light  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -73,7 +75,7 @@ def test_render_lines_draws_the_sphere_silhouette(lines_scene, tmp_path):
 
 
 def images_has(name):
-    from expressive_addon.blender import images
+    from expressive_addon.blender.passes_io import images
     img = images.find_own_image(name)
     return img is not None and tuple(img.size) == (64, 48)
 
@@ -173,7 +175,7 @@ def test_all_background_frame_gives_empty_lines(lines_scene, tmp_path):
 def test_lines_on_render_during_an_animation_render(lines_scene, tmp_path):
     scene = lines_scene
     add_layer('contour', size=2.0)
-    from expressive_addon.blender import render_hooks
+    from expressive_addon.blender.pipeline import render_hooks
     render_hooks.prepare_render_setup(scene)
     scene.expressive.lines_on_render = True
     scene.render.filepath = str(tmp_path / "render" / "frame_")
@@ -289,7 +291,7 @@ def test_expressive_toggle_drives_plain_animation_renders(lines_scene, tmp_path)
     """The master toggle, saved in the .blend, is all a farm's blender -b -a needs."""
     scene = lines_scene
     add_layer('contour', size=2.0)
-    from expressive_addon.blender import render_hooks
+    from expressive_addon.blender.pipeline import render_hooks
     render_hooks.prepare_render_setup(scene)
     scene.expressive.enabled = True
     assert scene.expressive.lines_on_render and not scene.expressive.refresh_descriptor
@@ -332,7 +334,8 @@ def test_render_menu_entries_and_f12_keys_are_removed_on_unregister():
 
 def test_one_descriptor_per_frame_for_descriptor_exr_and_ridge_lines(lines_scene, tmp_path,
                                                                      monkeypatch):
-    from expressive_addon.blender import descriptor_frames, render_hooks
+    from expressive_addon.blender.descriptor import descriptor_frames
+    from expressive_addon.blender.pipeline import render_hooks
     scene = lines_scene
     add_layer('ridge')
     render_hooks.prepare_render_setup(scene)
@@ -376,7 +379,7 @@ def test_scene_output_naming_with_blender_overwrite_and_placeholders(lines_scene
     assert bpy.ops.expressive.render_lines(frames='CURRENT') == {'FINISHED'}
     assert (render / "shot_0001.png").stat().st_mtime_ns != before
     # A frame that fails leaves no placeholder behind.
-    from expressive_addon.blender import passes as passes_mod
+    from expressive_addon.blender.passes_io import passes as passes_mod
     scene.render.use_overwrite = False
     scene.render.filepath = str(tmp_path / "fail" / "shot_")
 
@@ -390,7 +393,7 @@ def test_scene_output_naming_with_blender_overwrite_and_placeholders(lines_scene
 
 def test_f12_key_operator_runs_the_pipeline_only_with_the_toggle(lines_scene, tmp_path,
                                                                   monkeypatch):
-    from expressive_addon.blender import render_hooks
+    from expressive_addon.blender.pipeline import render_hooks
     add_layer('contour', size=2.0)
     st = lines_scene.expressive
     assert bpy.ops.expressive.render_key() == {'PASS_THROUGH'}      # toggle off: Blender's F12
@@ -407,13 +410,13 @@ def test_f12_key_operator_runs_the_pipeline_only_with_the_toggle(lines_scene, tm
 
 
 def test_keep_passes_writes_the_frame_passes_and_descriptor(lines_scene, tmp_path):
-    from expressive_addon.blender import passes as passes_mod
+    from expressive_addon.blender.passes_io import passes as passes_mod
     add_layer('ridge')
     lines_scene.expressive.keep_passes = True
     assert bpy.ops.expressive.render_lines() == {'FINISHED'}
     kept = passes_mod.Passes.load(str(tmp_path / "out" / "passes.0001.exr"))
     assert kept.depth.shape == (48, 64) and np.isfinite(kept.depth[24, 32])
-    from expressive_addon.blender import exr as exr_mod
+    from expressive_addon.blender.passes_io import exr as exr_mod
     layers, _ = exr_mod.read_layers(str(tmp_path / "out" / "passes.0001.exr"))
     assert "k1" in layers
 
@@ -422,7 +425,7 @@ def test_noise_follows_a_rotating_object_not_the_world(sphere_scene, registered)
     """A sphere turned 90 degrees about the view axis: its image is the same disk, and the
     coherent noise that the brushes read (at the anchors of the frame inputs) turns with it."""
     import math
-    from expressive_addon.blender import passes as passes_mod
+    from expressive_addon.blender.passes_io import passes as passes_mod
     from expressive_addon.core import brushes
     scene = sphere_scene('ORTHO', 'CYCLES', size=(64, 64))
     scene.cycles.samples = 2

@@ -8,7 +8,8 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import expressive_addon  # noqa: E402
-from expressive_addon.blender import materials, node_builder  # noqa: E402
+from expressive_addon.blender.shading import materials
+from expressive_addon.blender.nodes import node_builder
 
 from bpy_scenes import reset, add_camera, add_sphere  # noqa: E402
 
@@ -93,7 +94,8 @@ def test_non_mesh_is_refused(styled_env):
 
 @pytest.mark.render
 def test_every_shipped_style_applies_and_renders(sphere_scene):
-    from expressive_addon.blender import descriptor_frames, passes
+    from expressive_addon.blender.descriptor import descriptor_frames
+    from expressive_addon.blender.passes_io import passes
     import numpy as np
     scene = sphere_scene('ORTHO', 'CYCLES', size=(32, 24))
     scene.cycles.shading_system = True
@@ -113,7 +115,8 @@ def test_every_shipped_style_applies_and_renders(sphere_scene):
 
 
 def test_missing_descriptor_is_said_in_the_material_and_cleared(sphere_scene):
-    from expressive_addon.blender import descriptor_frames, passes
+    from expressive_addon.blender.descriptor import descriptor_frames
+    from expressive_addon.blender.passes_io import passes
     scene = sphere_scene('ORTHO', 'CYCLES', size=(16, 12))
     sphere = scene.objects["Sphere"]
     for img in [i for i in bpy.data.images if i.name.startswith("Expressive")]:

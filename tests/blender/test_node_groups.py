@@ -8,7 +8,9 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import descriptor_frames, node_builder, object_curvature, passes  # noqa: E402
+from expressive_addon.blender.descriptor import descriptor_frames, object_curvature
+from expressive_addon.blender.nodes import node_builder
+from expressive_addon.blender.passes_io import passes
 
 from bpy_scenes import emission_probe, raw_output  # noqa: E402
 

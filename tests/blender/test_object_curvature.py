@@ -1,4 +1,4 @@
-"""Object-space curvature as mesh attributes (blender/object_curvature.py) and its operator."""
+"""Object-space curvature as mesh attributes (blender/descriptor/object_curvature.py) and its operator."""
 
 import math
 
@@ -8,7 +8,8 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import expressive_addon  # noqa: E402
-from expressive_addon.blender import compat, object_curvature as oc  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.descriptor import object_curvature as oc
 from expressive_addon.core import mesh_curvature  # noqa: E402
 
 from bpy_scenes import reset, add_camera, add_sphere  # noqa: E402
@@ -374,7 +375,7 @@ def test_operator_error_when_nothing_could_be_computed(registered):
 @pytest.mark.render
 @pytest.mark.parametrize("engine", ["CYCLES", "EEVEE"])
 def test_attribute_node_renders_mean_curvature(engine):
-    from expressive_addon.blender import passes
+    from expressive_addon.blender.passes_io import passes
     scene = reset()
     add_camera(scene)  # orthographic, 5 units up +Z, looking down
     ob = add_sphere(scene, radius=2.0)

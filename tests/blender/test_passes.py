@@ -8,7 +8,8 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import compat, export, passes  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.passes_io import export, passes
 
 from bpy_scenes import analytic_sphere, reset, add_camera, add_sphere  # noqa: E402
 

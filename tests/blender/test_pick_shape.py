@@ -7,8 +7,10 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import (  # noqa: E402
-    descriptor_frames, images, materials, node_builder, passes, relief_maps, shape_picking)
+from expressive_addon.blender.descriptor import descriptor_frames
+from expressive_addon.blender.passes_io import images, passes
+from expressive_addon.blender.shading import materials, relief_maps, shape_picking
+from expressive_addon.blender.nodes import node_builder
 from expressive_addon.core import relief_paint  # noqa: E402
 
 from bpy_scenes import reset  # noqa: E402

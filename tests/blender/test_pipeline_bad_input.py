@@ -37,7 +37,9 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from expressive_addon import cli  # noqa: E402
-from expressive_addon.blender import compat, images, passes, render_hooks  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.passes_io import images, passes
+from expressive_addon.blender.pipeline import render_hooks
 from expressive_addon.ui import line_operators  # noqa: E402
 from bpy_scenes import reset, add_camera, add_sphere, add_light  # noqa: E402
 
@@ -603,7 +605,7 @@ expressive_addon.unregister()
 
 @pytest.mark.render
 def test_blend_saved_with_the_addon_opens_and_renders_without_it(registered, tmp_path):
-    from expressive_addon.blender import materials
+    from expressive_addon.blender.shading import materials
     scene = make_scene(tmp_path)
     a = add_layer('contour', size=2.5)
     a.name = "Silhouette Ink"

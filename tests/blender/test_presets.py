@@ -7,7 +7,7 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import presets  # noqa: E402
+from expressive_addon.blender.pipeline import presets
 
 
 @pytest.fixture

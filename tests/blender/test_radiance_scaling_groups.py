@@ -13,8 +13,11 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import (  # noqa: E402
-    compat, descriptor_frames, images, lit_spheres, node_builder, object_curvature, passes)
+from expressive_addon.blender import compat
+from expressive_addon.blender.descriptor import descriptor_frames, object_curvature
+from expressive_addon.blender.passes_io import images, passes
+from expressive_addon.blender.shading import lit_spheres
+from expressive_addon.blender.nodes import node_builder
 from expressive_addon.core import scaling  # noqa: E402
 
 from bpy_scenes import add_camera, analytic_sphere, emission_probe, raw_output, reset  # noqa: E402

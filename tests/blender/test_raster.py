@@ -15,7 +15,9 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import compat, descriptor_frames, passes, raster  # noqa: E402
+from expressive_addon.blender import compat
+from expressive_addon.blender.descriptor import descriptor_frames
+from expressive_addon.blender.passes_io import passes, raster
 
 from bpy_scenes import reset, add_camera, add_sphere, add_light  # noqa: E402
 

@@ -8,7 +8,9 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import expressive_addon  # noqa: E402
-from expressive_addon.blender import descriptor_frames, exr, passes, render_hooks  # noqa: E402
+from expressive_addon.blender.descriptor import descriptor_frames
+from expressive_addon.blender.passes_io import exr, passes
+from expressive_addon.blender.pipeline import render_hooks
 from expressive_addon.core import aov  # noqa: E402
 
 from bpy_scenes import reset, add_camera, add_sphere, add_light  # noqa: E402

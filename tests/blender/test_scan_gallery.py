@@ -19,7 +19,7 @@ def _rgb(path):
 @pytest.mark.render
 def test_scan_gallery_has_freestyle_and_every_preset(tmp_path):
     import bpy
-    from expressive_addon.blender import presets
+    from expressive_addon.blender.pipeline import presets
     if not bpy.app.build_options.freestyle:
         pytest.skip("this bpy module is built without Freestyle")
     out, blends = tmp_path / "out", tmp_path / "blends"

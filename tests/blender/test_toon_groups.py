@@ -22,8 +22,11 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
-from expressive_addon.blender import (  # noqa: E402
-    compat, descriptor_frames, images, node_builder, object_curvature, passes, relief_maps)
+from expressive_addon.blender import compat
+from expressive_addon.blender.descriptor import descriptor_frames, object_curvature
+from expressive_addon.blender.passes_io import images, passes
+from expressive_addon.blender.nodes import node_builder
+from expressive_addon.blender.shading import relief_maps
 from expressive_addon.core import toon  # noqa: E402
 
 from bpy_scenes import (  # noqa: E402

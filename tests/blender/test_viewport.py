@@ -1,4 +1,4 @@
-"""The live viewport descriptor (blender/viewport.py), tested without a window.
+"""The live viewport descriptor (blender/pipeline/viewport.py), tested without a window.
 
 Views are given as explicit matrices and sizes; the raster and the writes run
 offscreen through the ``gpu`` module (Mesa software GL here). Sizes are tiny.
@@ -20,8 +20,11 @@ bpy = pytest.importorskip("bpy")
 
 import mathutils  # noqa: E402
 
-from expressive_addon.blender import (compat, frame_refresh, images,  # noqa: E402
-                                      materials, node_builder, passes, raster, viewport)
+from expressive_addon.blender import compat
+from expressive_addon.blender.pipeline import frame_refresh, viewport
+from expressive_addon.blender.passes_io import images, passes, raster
+from expressive_addon.blender.shading import materials
+from expressive_addon.blender.nodes import node_builder
 from expressive_addon.core import camera as core_camera  # noqa: E402
 from expressive_addon.core import descriptor as core_descriptor  # noqa: E402
 

@@ -10,7 +10,8 @@ come from the same core functions the Python path uses
 import bpy
 
 from ...core import lines as core_lines
-from .. import compat, node_builder
+from .. import compat
+from ..nodes import node_builder
 
 DESCRIPTOR = "Expressive Descriptor (Compositor)"
 LINES = "Expressive Lines (Compositor)"

@@ -10,7 +10,8 @@ holds node values that render without the add-on.
 
 import bpy
 
-from .. import compat, handlers
+from .. import compat
+from ..pipeline import handlers
 from . import setup
 
 _LAYER_FIELDS = ("enabled", "kind", "iterations", "relative_scale", "samples", "size", "threshold",

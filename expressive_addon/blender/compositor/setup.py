@@ -24,7 +24,8 @@ as ``[(level, message)]`` with level 'ERROR' or 'WARNING'.
 import bpy
 
 from ...core import descriptor as core_descriptor
-from .. import compat, descriptor_frames
+from .. import compat
+from ..descriptor import descriptor_frames
 from . import groups
 
 NODE_KEY = "expressive_compositor"
@@ -330,7 +331,7 @@ IMPORTANCE_GROUP = "Expressive Importance From Depth (Compositor)"
 def _importance(scene, tree, frame, rl, dnode):
     """The descriptor's Importance input from the panel's mode: a focus-depth
     group (Focus Distance), the red channel of an image (Image), or nothing."""
-    from .. import node_builder
+    from ..nodes import node_builder
     st = scene.expressive
     mode = st.importance_mode if not (st.importance_mode == 'IMAGE' and st.importance_image is None) \
         else 'NONE'
@@ -375,7 +376,7 @@ def _importance(scene, tree, frame, rl, dnode):
 
 def _params_of(tree):
     import json
-    from .. import node_builder
+    from ..nodes import node_builder
     try:
         return json.loads(tree.get(node_builder.PARAMS_KEY, "{}"))
     except ValueError:

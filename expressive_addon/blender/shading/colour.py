@@ -12,7 +12,7 @@ import os
 
 import numpy as np
 
-from . import compat
+from .. import compat
 
 
 def ocio_config():

@@ -38,13 +38,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core import descriptor as _np_desc
-from ..core.descriptor import (
-    DEFAULT_CREASE_ANGLE,
-    DEFAULT_SILHOUETTE_THRESHOLD,
-    Descriptor,
-)
-from . import compat
+from ...core import descriptor as _np_desc
+from ...core.descriptor import DEFAULT_CREASE_ANGLE, DEFAULT_SILHOUETTE_THRESHOLD, Descriptor
+from .. import compat
 
 __all__ = ["available", "compute", "renderer"]
 

@@ -13,7 +13,7 @@ repainted, so a user who replaced their pixels keeps them.
 
 import numpy as np
 
-from . import images
+from ..passes_io import images
 
 CONVEX = "Expressive Lit Sphere"
 CONCAVE = "Expressive Lit Sphere Concave"
@@ -76,7 +76,7 @@ def ensure_images(size=256):
     left as they are (the user may have replaced their pixels); afterwards every node of our groups that reads them is
     bound to them (:func:`node_builder.bind_images`).
     """
-    from . import node_builder
+    from ..nodes import node_builder
     out = {}
     for name, (base, shadow, highlight) in _PALETTES.items():
         img = images.find_own_image(name)

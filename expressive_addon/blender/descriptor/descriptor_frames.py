@@ -2,8 +2,11 @@
 
 import numpy as np
 
-from ..core import aov, descriptor, importance
-from . import descriptor_backend, images, materials, node_builder
+from ...core import aov, descriptor, importance
+from . import descriptor_backend
+from ..passes_io import images
+from ..shading import materials
+from ..nodes import node_builder
 
 
 class DescriptorSettings:

@@ -60,8 +60,11 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from ..core import descriptor as core_descriptor
-from . import compat, descriptor_backend, descriptor_frames, images, node_builder, passes, raster
+from ...core import descriptor as core_descriptor
+from .. import compat
+from ..descriptor import descriptor_backend, descriptor_frames
+from ..passes_io import images, passes, raster
+from ..nodes import node_builder
 
 __all__ = ["ViewInfo", "Report", "refresh_view", "view_camera", "view_scale",
            "scaled_iterations", "camera_frame_height", "release", "status_line",
@@ -441,7 +444,7 @@ _state = {"views": {}, "owner": None, "dirty": False, "rendering": False, "last"
 
 def _uses_screen_space(scene):
     """True when some visible object has a styled material reading the screen-space images."""
-    from . import materials
+    from ..shading import materials
     for ob in scene.objects:
         if ob.type not in raster.MESH_LIKE_TYPES:
             continue

@@ -38,8 +38,8 @@ import numpy as np
 
 import bpy
 
-from ..core import mesh_curvature
-from . import compat
+from ...core import mesh_curvature
+from .. import compat
 
 __all__ = [
     "ATTRIBUTES", "CurvatureResult", "mesh_arrays", "write_attributes", "follow_frame",

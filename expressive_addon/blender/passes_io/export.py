@@ -5,7 +5,8 @@ import tempfile
 
 import bpy
 
-from . import descriptor_frames, exr, passes
+from ..descriptor import descriptor_frames
+from . import exr, passes
 
 
 class ExportCancelled(Exception):

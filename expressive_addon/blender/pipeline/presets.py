@@ -13,10 +13,11 @@ import os
 
 import bpy
 
-from ..core import presets as core_presets
-from . import materials
+from ...core import presets as core_presets
+from ..shading import materials
 
-SHIPPED_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "presets")
+SHIPPED_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
+                           "presets")
 USER_SUBDIR = os.path.join("presets", "expressive_rendering")
 
 

@@ -9,7 +9,9 @@ style in custom properties.
 
 import bpy
 
-from . import compat, lit_spheres, node_builder, osl_support, relief_maps
+from .. import compat
+from . import lit_spheres, osl_support, relief_maps
+from ..nodes import node_builder
 
 ORIGINAL_KEY = "expressive_original"
 STYLE_KEY = "expressive_style"

@@ -13,7 +13,9 @@ import os
 
 import bpy
 
-from . import compat, export, lines_stage
+from .. import compat
+from ..passes_io import export
+from ..lines import lines_stage
 
 GROUP_NAME = "Expressive Lines Over"
 NODE_KEY = "expressive_lines_layer"

@@ -27,7 +27,9 @@ import os
 
 import bpy
 
-from . import compat, materials, node_builder
+from .. import compat
+from . import materials
+from ..nodes import node_builder
 
 LIBRARY_NAME = "Expressive Rendering"
 FILE_NAME = "expressive_node_groups.blend"

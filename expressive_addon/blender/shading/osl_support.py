@@ -19,7 +19,7 @@ import os
 
 import bpy
 
-from . import compat
+from .. import compat
 
 #: Custom property marking a text datablock this add-on filled from an .osl file.
 TEXT_KEY = "expressive_osl_source"
@@ -125,7 +125,7 @@ def script_is_current(node, path):
 
 def refresh_light_warping(group=None):
     """Recompile the Light Warping script if it is not current. Returns True if it did."""
-    from . import node_builder
+    from ..nodes import node_builder
     group = group or node_builder.find_group(LIGHT_WARPING)
     if group is None or "warp" not in group.nodes:
         return False
@@ -138,7 +138,7 @@ def refresh_light_warping(group=None):
 
 
 def light_warping_source():
-    from . import node_builder
+    from ..nodes import node_builder
     return os.path.join(node_builder.DEFINITIONS_DIR, "osl", "expressive_light_warping.osl")
 
 
@@ -183,7 +183,7 @@ def check(scene):
 
 
 def stale_problems():
-    from . import node_builder
+    from ..nodes import node_builder
     group = node_builder.find_group(LIGHT_WARPING)
     if group is None or "warp" not in group.nodes:
         return []
@@ -223,7 +223,7 @@ def restore_script_inputs(node):
 
 def light_warping_script(group=None):
     """The script node of the Light Warping group (built if needed)."""
-    from . import node_builder
+    from ..nodes import node_builder
     group = group or node_builder.ensure_group(LIGHT_WARPING)
     return group.nodes["warp"]
 
@@ -243,7 +243,7 @@ def environment(group=None):
 
 def environment_problems(scene):
     """The Light Warping group's environment file, when set but unreadable."""
-    from . import node_builder
+    from ..nodes import node_builder
     group = node_builder.find_group(LIGHT_WARPING)
     if group is None or "warp" not in group.nodes:
         return []

@@ -21,8 +21,9 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from ..core import camera
-from . import compat, exr
+from ...core import camera
+from .. import compat
+from . import exr
 
 
 class PassExportError(ValueError):

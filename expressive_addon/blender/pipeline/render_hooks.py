@@ -16,7 +16,11 @@ import os
 
 import bpy
 
-from . import compat, descriptor_frames, export, exr, handlers, lines_stage, passes
+from .. import compat
+from ..descriptor import descriptor_frames
+from ..passes_io import export, exr, passes
+from . import handlers
+from ..lines import lines_stage
 
 _state = {"reported": set()}
 

@@ -69,8 +69,8 @@ import bpy
 
 #: Folder of the definitions: ``node_groups/`` beside ``expressive_addon/``, in the
 #: repository and in the installed extension alike.
-DEFINITIONS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
-    os.path.abspath(__file__)))), "node_groups")
+DEFINITIONS_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
+    os.path.abspath(__file__))))), "node_groups")
 
 COMPOSITOR_DIR = os.path.join(DEFINITIONS_DIR, "compositor")
 
@@ -232,7 +232,7 @@ def _script(node, filename, where):
     """Fill a ShaderNodeScript from ``node_groups/osl/<filename>``: INTERNAL mode, a text
     datablock holding the source, compiled now so its sockets exist for the links. Values
     set with ``osl_support.set_script_input`` (file names) survive the rebuild."""
-    from . import osl_support
+    from ..shading import osl_support
     try:
         text = osl_support.source_text(os.path.join(DEFINITIONS_DIR, "osl", filename))
         osl_support.compile_script_node(node, text)
@@ -243,7 +243,7 @@ def _script(node, filename, where):
 
 def _image(name):
     """The add-on's own image ``name`` (see ``images.set_image``), else any image of that name."""
-    from . import images
+    from ..passes_io import images
     return images.find_own_image(name) or bpy.data.images.get(name)
 
 

@@ -28,11 +28,14 @@ import re
 
 import numpy as np
 
-from ..core import brushes
-from ..core import camera as core_camera
-from ..core import line_layers
-from ..core.line_layers import FrameInputs, LayerSpec
-from . import colour, compat, descriptor_frames, exr, images
+from ...core import brushes
+from ...core import camera as core_camera
+from ...core import line_layers
+from ...core.line_layers import FrameInputs, LayerSpec
+from ..shading import colour
+from .. import compat
+from ..descriptor import descriptor_frames
+from ..passes_io import exr, images
 
 COMPOSITE_PREFIX = "lines"
 

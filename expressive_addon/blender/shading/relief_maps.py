@@ -13,8 +13,9 @@ user, so presets survive a save whether or not a material uses them.
 
 import bpy
 
-from ..core import toon
-from . import images, node_builder
+from ...core import toon
+from ..passes_io import images
+from ..nodes import node_builder
 
 RELIEF_PREFIX = "Expressive Relief Map "
 XTOON_PREFIX = "Expressive X-Toon "

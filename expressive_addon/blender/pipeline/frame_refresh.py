@@ -35,7 +35,9 @@ import threading
 
 import bpy
 
-from . import compat, descriptor_frames, raster
+from .. import compat
+from ..descriptor import descriptor_frames
+from ..passes_io import raster
 
 __all__ = ["refresh", "last_problem", "register", "unregister", "handler_installed"]
 

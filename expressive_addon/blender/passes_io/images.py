@@ -3,7 +3,8 @@
 
 import numpy as np
 
-from . import compat, exr
+from .. import compat
+from . import exr
 
 
 def write_png(path, image):

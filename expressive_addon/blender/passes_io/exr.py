@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from . import compat
+from .. import compat
 
 #: Component names by channel count, unless a layer names its own.
 COMPONENTS = {1: ("V",), 2: ("X", "Y"), 3: ("X", "Y", "Z"), 4: ("R", "G", "B", "A")}

@@ -56,7 +56,8 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from . import compat, passes
+from .. import compat
+from . import passes
 
 __all__ = ["raster_passes", "raster_view", "collect", "RasterError", "MESH_LIKE_TYPES", "ENGINE"]
 

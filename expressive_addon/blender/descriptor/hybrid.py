@@ -16,8 +16,9 @@ import numpy as np
 
 import bpy
 
-from ..core import descriptor, relief
-from . import compat, passes
+from ...core import descriptor, relief
+from .. import compat
+from ..passes_io import passes
 
 ATTR_K1, ATTR_K2, ATTR_DIR1 = "expressive_k1", "expressive_k2", "expressive_dir1"
 AOV_K, AOV_DIR = "expressive_os_k", "expressive_os_dir"

@@ -46,8 +46,12 @@ import numpy as np
 
 import bpy
 
-from ..core import relief_paint, toon
-from . import descriptor_frames, handlers, images, node_builder, relief_maps
+from ...core import relief_paint, toon
+from ..descriptor import descriptor_frames
+from ..pipeline import handlers
+from ..passes_io import images
+from ..nodes import node_builder
+from . import relief_maps
 
 RELIEF_GROUP = "Expressive Relief Map"
 SCALE_INPUT = "Curvature Scale"

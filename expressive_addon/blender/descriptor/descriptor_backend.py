@@ -16,7 +16,7 @@ empty whenever the backend used differs from the one asked for.
 
 from __future__ import annotations
 
-from ..core import descriptor as np_descriptor
+from ...core import descriptor as np_descriptor
 
 BACKENDS = ("AUTO", "NUMPY", "GPU")
 

@@ -1,0 +1,1 @@
+"""The descriptor in Blender: the GPU (gpu module) and NumPy backends, the descriptor of a frame's passes with its settings and AOV layers, the object-space curvature of meshes, and the hybrid apparent relief."""

@@ -1,0 +1,1 @@
+"""Render passes in, files out: the pass export (a render of a scene copy read back as NumPy arrays), multilayer EXR and PNG I/O, the export folder rules, the Blender images the add-on owns, and the mesh raster of the gpu module."""

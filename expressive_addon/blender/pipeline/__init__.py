@@ -1,0 +1,1 @@
+"""What runs around Blender's renders and the viewport: app-handler helpers, the after-frame descriptor and lines, the before-frame descriptor refresh, the live viewport descriptor, and presets applied to scenes."""
