@@ -34,7 +34,14 @@ __all__ = [
     "radiance_scaling_phong",
     "prefiltered",
     "prefiltered_specular",
+    "LUMINANCE",
+    "lobe_delta",
+    "deferred",
 ]
+
+#: Rec.709 luminance weights (scene-linear): the reflectance mapping of a
+#: lobe's light is the luminance of that light.
+LUMINANCE = (0.2126, 0.7152, 0.0722)
 
 _F32 = np.float32
 
@@ -218,3 +225,58 @@ def prefiltered_specular(kappa, env_radiance_r, env_radiance_max, alpha, gamma):
     with r the reflected (or refracted) view direction and Lenv* = max Lenv.
     Same arithmetic as :func:`prefiltered`; named for what is passed in."""
     return prefiltered(kappa, env_radiance_r, env_radiance_max, alpha, gamma)
+
+
+def lobe_delta(light):
+    """Reflectance mapping of one lobe from its render pass (deferred form of
+    eq. 5.6): ``delta = Y / max Y`` with Y the Rec.709 luminance of the
+    lobe's light (Direct + Indirect) and the maximum over the frame, so 1
+    where the lobe reflects most light in this frame, as the thesis's
+    delta_bar = Lbar / Lbar*. 0 where the frame has no light of that lobe.
+    light: (H, W, 3). Returns (H, W) float32."""
+    L = f32(light)
+    Y = L[..., 0] * _F32(LUMINANCE[0]) + L[..., 1] * _F32(LUMINANCE[1]) + L[..., 2] * _F32(LUMINANCE[2])
+    m = float(Y.max()) if Y.size else 0.0
+    if not m > 0:
+        return np.zeros(Y.shape, _F32)
+    return np.clip(Y / _F32(m), 0.0, 1.0).astype(_F32)
+
+
+def deferred(passes, kappa, *, diffuse=(0.5, 1.0), specular=(0.5, 1.0)):
+    """Radiance scaling of a rendered frame per lobe, from its light passes
+    (thesis eq. 5.6, deferred): each lobe's reflected light is scaled by its
+    own sigma(kappa, delta_lobe) and recombined like Blender's pass arithmetic::
+
+        (DD + DI) sigma_d DC + (GD + GI) sigma_s GC
+            + (TD + TI) TC + VD + VI + E + Env
+
+    passes: {name: (H, W, 3)} with any of "diffuse_direct",
+    "diffuse_indirect", "diffuse_color", "glossy_direct", "glossy_indirect",
+    "glossy_color", "transmission_direct", "transmission_indirect",
+    "transmission_color", "volume_direct", "volume_indirect", "emission",
+    "environment" (a missing light is 0, a missing colour 1). kappa: (H, W)
+    curvature mapping in [-1, 1]. diffuse, specular: (alpha, gamma) of each
+    lobe (:func:`sigma`); gamma = 0 gives back the pass sum, which is the
+    Combined pass in Cycles without denoising. Transmission, volume,
+    emission and environment pass through unchanged. (H, W, 3) float32.
+    """
+    shape = None
+    for v in passes.values():
+        shape = np.shape(v)[:2]
+        break
+    if shape is None:
+        raise ValueError("deferred needs at least one pass")
+
+    def get(name, default):
+        v = passes.get(name)
+        return f32(v)[..., :3] if v is not None else np.full(shape + (3,), default, _F32)
+
+    out = np.zeros(shape + (3,), _F32)
+    for lobe, (alpha, gamma) in (("diffuse", diffuse), ("glossy", specular)):
+        light = get(lobe + "_direct", 0.0) + get(lobe + "_indirect", 0.0)
+        sg = sigma(kappa, lobe_delta(light), alpha, gamma)
+        out += light * sg[..., None] * get(lobe + "_color", 1.0)
+    out += (get("transmission_direct", 0.0) + get("transmission_indirect", 0.0)) * get("transmission_color", 1.0)
+    for name in ("volume_direct", "volume_indirect", "emission", "environment"):
+        out += get(name, 0.0)
+    return out

@@ -69,6 +69,15 @@ class EXPRESSIVE_PT_compositing(_RenderPanel, bpy.types.Panel):
         for level, msg in setup.check(scene):
             col.label(text=msg if len(msg) < 90 else msg[:87] + "...",
                       icon='ERROR' if level == 'ERROR' else 'INFO')
+        st = scene.expressive
+        box = layout.column()
+        box.use_property_split = True
+        box.prop(st, "deferred_style")
+        if st.deferred_style == 'RADIANCE_SCALING':
+            for name in ("deferred_curvature_scale", "deferred_anisotropy", "deferred_diffuse_strength",
+                         "deferred_diffuse_invariance", "deferred_specular_strength",
+                         "deferred_specular_invariance"):
+                box.prop(st, name)
         row = layout.row(align=True)
         row.operator(EXPRESSIVE_OT_setup_compositing.bl_idname,
                      text="Update Expressive Compositing" if on else None, icon='NODE_COMPOSITING')

@@ -301,6 +301,35 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
         name="Falloff", description="Depth range over which detail fades to the full scale",
         default=2.0, min=0.001, subtype='DISTANCE', unit='LENGTH',
     )
+    deferred_style: EnumProperty(
+        name="Deferred Style",
+        description="A shading style applied in the compositor to the render's own light passes "
+                    "(Set Up Expressive Compositing puts it before the lines): exact to the "
+                    "scene's lights, in Cycles and EEVEE, live in the EEVEE viewport",
+        items=[('NONE', "None", "No deferred style: materials as they are"),
+               ('RADIANCE_SCALING', "Radiance Scaling",
+                "Each lobe's light (diffuse, glossy) scaled by curvature (thesis eq. 5.6)")],
+        default='NONE')
+    deferred_curvature_scale: FloatProperty(
+        name="Curvature Scale", description="kappa = tanh(scale x curvature): pixels per "
+        "curvature unit (the compositor descriptor is in 1/pixel)", default=20.0, min=0.0,
+        soft_max=200.0)
+    deferred_anisotropy: FloatProperty(
+        name="Anisotropy", description="Thesis lambda: 0 isotropic, 1 follows k1 along the "
+        "light, -1 k2 (the light direction is the camera's view axis unless set on the node)",
+        default=0.0, min=-1.0, max=1.0)
+    deferred_diffuse_strength: FloatProperty(
+        name="Diffuse Strength", description="Gamma of the diffuse lobe (0: as rendered)",
+        default=1.0, min=0.0, soft_max=20.0)
+    deferred_diffuse_invariance: FloatProperty(
+        name="Diffuse Invariance", description="Alpha of the diffuse lobe: the reflectance left "
+        "unchanged", default=0.5, min=0.001, max=0.999, subtype='FACTOR')
+    deferred_specular_strength: FloatProperty(
+        name="Specular Strength", description="Gamma of the glossy lobe (0: as rendered)",
+        default=1.0, min=0.0, soft_max=20.0)
+    deferred_specular_invariance: FloatProperty(
+        name="Specular Invariance", description="Alpha of the glossy lobe: the reflectance left "
+        "unchanged", default=0.5, min=0.001, max=0.999, subtype='FACTOR')
     descriptor_on_render: BoolProperty(
         name="Descriptor on Render",
         description="While rendering (F12, animation, or blender -b -a), write each frame's "

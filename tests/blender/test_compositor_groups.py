@@ -22,7 +22,7 @@ def test_every_compositor_definition_builds_with_tooltips_and_upgrades_in_place(
     assert groups.DESCRIPTOR in defs
     assert (groups.LINES in defs) == compat.IS_5          # the lines need 5.x
     for name, d in defs.items():
-        assert name.startswith("Expressive ") and name.endswith("(Compositor)"), name
+        assert name.startswith("Expressive ") and name.endswith(("(Compositor)", "(Deferred)")), name
         tree = node_builder.ensure_group(name, defs, params=PARAMS.get(name))
         assert tree.bl_idname == 'CompositorNodeTree'
         for item in tree.interface.items_tree:

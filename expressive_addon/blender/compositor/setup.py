@@ -10,6 +10,10 @@ user's finished image. No node of the user's is removed, moved or
 rewired; our nodes carry the custom property :data:`NODE_KEY` and sit in
 a frame labelled "Expressive", and a second set-up updates them in place.
 
+A deferred shading style (``scene.expressive.deferred_style``: radiance
+scaling on the render's light passes) sits before the lines, fed by the
+light passes that set-up turns on.
+
 The line layers and the descriptor settings of the panel stay the only
 copy of the settings: :func:`sync` writes them into the nodes (and
 rebuilds a group when a build parameter changes: kind, samples, steps,
@@ -29,6 +33,25 @@ from ..descriptor import descriptor_frames
 from . import groups
 
 NODE_KEY = "expressive_compositor"
+DEFERRED_GROUPS = {'RADIANCE_SCALING': "Expressive Radiance Scaling (Deferred)"}
+#: Light passes of the deferred styles: (view layer flag, group input, Render Layers
+#: output on 5.x, on 4.5). Engines without a pass (EEVEE: the Indirect ones) leave it at 0.
+LIGHT_PASSES = (
+    ("use_pass_diffuse_direct", "Diffuse Direct", "DiffDir"),
+    ("use_pass_diffuse_indirect", "Diffuse Indirect", "DiffInd"),
+    ("use_pass_diffuse_color", "Diffuse Color", "DiffCol"),
+    ("use_pass_glossy_direct", "Glossy Direct", "GlossDir"),
+    ("use_pass_glossy_indirect", "Glossy Indirect", "GlossInd"),
+    ("use_pass_glossy_color", "Glossy Color", "GlossCol"),
+    ("use_pass_transmission_direct", "Transmission Direct", "TransDir"),
+    ("use_pass_transmission_indirect", "Transmission Indirect", "TransInd"),
+    ("use_pass_transmission_color", "Transmission Color", "TransCol"),
+    ("use_pass_emit", "Emission", "Emit"),
+    ("use_pass_environment", "Environment", "Env"),
+)
+#: The passes a deferred style cannot work without (the others add up to Combined).
+REQUIRED_LIGHT_PASSES = ("use_pass_diffuse_direct", "use_pass_diffuse_color",
+                         "use_pass_glossy_direct", "use_pass_glossy_color")
 SCENE_KEY = "expressive_compositing"
 FRAME_LABEL = "Expressive"
 
@@ -74,6 +97,23 @@ def check(scene):
                                      vl.name, "are" if len(missing) > 1 else "is",
                                      "them" if len(missing) > 1 else "it",
                                      "them" if len(missing) > 1 else "it")))
+    st = scene.expressive
+    if is_set_up(scene) and st.deferred_style != 'NONE':
+        vl = render_layer(scene)
+        off = [name for flag, name, _ in LIGHT_PASSES if flag in REQUIRED_LIGHT_PASSES
+               and not getattr(vl, flag)]
+        if off:
+            out.append(('ERROR', "The deferred %s reads the %s pass%s of view layer %r, which %s "
+                                 "off: run Set Up Expressive Compositing again, or enable %s in "
+                                 "View Layer Properties > Passes > Light" % (
+                                     st.deferred_style.replace("_", " ").title(), ", ".join(off),
+                                     "es" if len(off) > 1 else "", vl.name,
+                                     "are" if len(off) > 1 else "is", "them" if len(off) > 1 else "it")))
+        if compat.normalise_engine(scene.render.engine) == 'CYCLES' and scene.cycles.use_denoising:
+            out.append(('WARNING', "Cycles denoises the Combined image but not the light passes: "
+                                   "the deferred style rebuilds the frame from the noisy passes, "
+                                   "so it shows the render's noise. Render more samples, or "
+                                   "denoise the passes with Denoise nodes"))
     if compat.normalise_engine(scene.render.engine) == 'CYCLES':
         out.append(('WARNING', "Cycles: the viewport compositor gets no render passes (Blender "
                                "shows them for EEVEE only), so the lines appear in final renders "
@@ -240,6 +280,10 @@ def setup(scene):
     vl = render_layer(scene)
     vl.use_pass_normal = True
     vl.use_pass_z = True
+    if scene.expressive.deferred_style != 'NONE':
+        for flag, _, _ in LIGHT_PASSES:
+            if hasattr(vl, flag):
+                setattr(vl, flag, True)
     tree, out, created = compat.ensure_compositor_tree(scene)
     if out is None:
         out = _output(tree)
@@ -282,15 +326,18 @@ def sync(scene, tree=None, out=None, rl=None):
     _set_inputs(dnode, dvalues)
     _importance(scene, tree, frame, rl, dnode)
 
-    # the chain of line nodes, just before the output
+    # the deferred style and the chain of line nodes, just before the output
     old = sorted(_ours(tree, "lines"), key=lambda n: n.get("expressive_layer", 0))
-    first_in = old[0].inputs["Image"] if old else None
+    styled = next(iter(_ours(tree, "deferred")), None)
+    head = styled if styled is not None else (old[0] if old else None)
+    first_in = head.inputs["Image"] if head is not None else None
     if first_in is not None and first_in.links:
         source = first_in.links[0].from_socket
     elif out.inputs[0].links:
         source = out.inputs[0].links[0].from_socket
     else:
         source = rl.outputs["Image"]
+    source = _deferred(scene, tree, frame, rl, dnode, styled, source, out)
     layers = ([l for l in scene.expressive.line_layers if l.enabled]
               if groups.lines_supported() else [])
     nodes = []
@@ -320,9 +367,48 @@ def sync(scene, tree=None, out=None, rl=None):
     for node in nodes:
         _link(tree, prev, node.inputs["Image"])
         prev = node.outputs["Image"]
-    if nodes or old:
+    if nodes or old or styled is not None or _ours(tree, "deferred"):
         _link(tree, prev, out.inputs[0])
-    return {"tree": tree, "descriptor": dnode, "lines": nodes}
+    return {"tree": tree, "descriptor": dnode, "lines": nodes,
+            "deferred": next(iter(_ours(tree, "deferred")), None)}
+
+
+def _deferred(scene, tree, frame, rl, dnode, node, source, out):
+    """The scene's deferred style node between ``source`` and the lines (made,
+    updated or removed, ours only). Returns what the lines read."""
+    from ..nodes import node_builder
+    st = scene.expressive
+    name = DEFERRED_GROUPS.get(st.deferred_style)
+    if name is None:
+        if node is not None:
+            tree.nodes.remove(node)
+        return source
+    if node is None or node.node_tree is None or node.node_tree.get(node_builder.NAME_KEY) != name:
+        if node is None:
+            node = tree.nodes.new('CompositorNodeGroup')
+            node[NODE_KEY] = "deferred"
+            node.parent = frame
+        node.node_tree = node_builder.ensure_group(name)
+    node.label = "Expressive %s (Deferred)" % st.deferred_style.replace("_", " ").title()
+    node.location = (out.location.x - 260 * (len(_ours(tree, "lines")) + 1) - 40, out.location.y - 250)
+    _link(tree, source, node.inputs["Image"])
+    _link(tree, rl.outputs["Image"], node.inputs["Combined"])
+    for _, name5, name4 in LIGHT_PASSES:
+        sock = rl.outputs.get(name5 if compat.IS_5 else name4)
+        if sock is not None and sock.enabled:
+            _link(tree, sock, node.inputs[name5])
+        else:
+            for link in list(node.inputs[name5].links):
+                tree.links.remove(link)
+    for name in ("Mean", "k1", "k2", "Direction 1"):
+        _link(tree, dnode.outputs[name], node.inputs[name])
+    _set_inputs(node, {"Curvature Scale": float(st.deferred_curvature_scale),
+                       "Anisotropy": float(st.deferred_anisotropy),
+                       "Diffuse Strength": float(st.deferred_diffuse_strength),
+                       "Diffuse Invariance": float(st.deferred_diffuse_invariance),
+                       "Specular Strength": float(st.deferred_specular_strength),
+                       "Specular Invariance": float(st.deferred_specular_invariance)})
+    return node.outputs["Image"]
 
 
 IMPORTANCE_GROUP = "Expressive Importance From Depth (Compositor)"
@@ -411,10 +497,11 @@ def remove(scene):
     tree = compat.compositor_tree(scene)
     if tree is not None:
         lines = sorted(_ours(tree, "lines"), key=lambda n: n.get("expressive_layer", 0))
+        head = next(iter(_ours(tree, "deferred")), None) or (lines[0] if lines else None)
         out = next((n for n in tree.nodes if n.bl_idname in ('NodeGroupOutput', 'CompositorNodeComposite')),
                    None)
-        if lines and lines[0].inputs["Image"].links and out is not None:
-            src = lines[0].inputs["Image"].links[0].from_socket
+        if head is not None and head.inputs["Image"].links and out is not None:
+            src = head.inputs["Image"].links[0].from_socket
             tree.links.new(src, out.inputs[0])
         for n in _ours(tree):
             if n.get(NODE_KEY) not in ("output", "render_layers"):

@@ -293,7 +293,8 @@ def ensure_group(name, defs=None, params=None, kind=None):
     touched: ours gets a new name.
     """
     if defs is None:
-        defs = load_definitions(kind or ("compositor" if name.endswith("(Compositor)") else "shader"))
+        defs = load_definitions(kind or ("compositor" if name.endswith(("(Compositor)", "(Deferred)"))
+                                         else "shader"))
     if name not in defs:
         raise DefinitionError("no node-group definition named %r in %s" % (name, DEFINITIONS_DIR))
     defn = defs[name]
