@@ -178,6 +178,10 @@ changed: Restore Original Materials puts them back"""
         for msg in materials.style_problems(scene, self.style, self.object_space):
             self.report({'WARNING'}, msg)
         self.report({'INFO'}, "%s on %d material slot(s); originals kept" % (st["label"], len(made)))
+        if self.style.startswith("RADIANCE_SCALING") and not self.object_space:
+            self.report({'INFO'}, "For screen-space radiance scaling with the scene's own lights, "
+                                  "Expressive > Compositor > Deferred Style does it on the render's "
+                                  "light passes instead (no material change)")
         return {'FINISHED'}
 
 
