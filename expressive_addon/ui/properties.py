@@ -308,12 +308,24 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
                     "scene's lights, in Cycles and EEVEE, live in the EEVEE viewport",
         items=[('NONE', "None", "No deferred style: materials as they are"),
                ('RADIANCE_SCALING', "Radiance Scaling",
-                "Each lobe's light (diffuse, glossy) scaled by curvature (thesis eq. 5.6)")],
+                "Each lobe's light (diffuse, glossy) scaled by curvature (thesis eq. 5.6)"),
+               ('MEAN_CURVATURE_CARTOON', "Mean Curvature Cartoon",
+                "The rendered colour brightened or darkened by mean curvature, in colour bands "
+                "(thesis eq. 5.1, fig. 5.7)")],
         default='NONE')
     deferred_curvature_scale: FloatProperty(
         name="Curvature Scale", description="kappa = tanh(scale x curvature): pixels per "
         "curvature unit (the compositor descriptor is in 1/pixel)", default=20.0, min=0.0,
         soft_max=200.0)
+    deferred_contrast: FloatProperty(
+        name="Contrast", description="Mean Curvature Cartoon: thesis lambda, > 0 brightens "
+        "convexities and darkens concavities, < 0 the reverse", default=0.5, min=-1.0, max=1.0)
+    deferred_levels: IntProperty(
+        name="Levels", description="Mean Curvature Cartoon: colour bands per channel",
+        default=4, min=1, max=64)
+    deferred_sharpness: FloatProperty(
+        name="Sharpness", description="Mean Curvature Cartoon: how hard the steps between bands "
+        "are (Winnemoeller phi)", default=20.0, min=0.0, max=1000.0)
     deferred_anisotropy: FloatProperty(
         name="Anisotropy", description="Thesis lambda: 0 isotropic, 1 follows k1 along the "
         "light, -1 k2 (the light direction is the camera's view axis unless set on the node)",

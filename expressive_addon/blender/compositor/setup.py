@@ -33,7 +33,10 @@ from ..descriptor import descriptor_frames
 from . import groups
 
 NODE_KEY = "expressive_compositor"
-DEFERRED_GROUPS = {'RADIANCE_SCALING': "Expressive Radiance Scaling (Deferred)"}
+DEFERRED_GROUPS = {'RADIANCE_SCALING': "Expressive Radiance Scaling (Deferred)",
+                   'MEAN_CURVATURE_CARTOON': "Expressive Mean Curvature Cartoon (Deferred)"}
+#: The styles that read the light passes (the others read only Combined).
+PASS_STYLES = ('RADIANCE_SCALING',)
 #: Light passes of the deferred styles: (view layer flag, group input, Render Layers
 #: output on 5.x, on 4.5). Engines without a pass (EEVEE: the Indirect ones) leave it at 0.
 LIGHT_PASSES = (
@@ -98,7 +101,7 @@ def check(scene):
                                      "them" if len(missing) > 1 else "it",
                                      "them" if len(missing) > 1 else "it")))
     st = scene.expressive
-    if is_set_up(scene) and st.deferred_style != 'NONE':
+    if is_set_up(scene) and st.deferred_style in PASS_STYLES:
         vl = render_layer(scene)
         off = [name for flag, name, _ in LIGHT_PASSES if flag in REQUIRED_LIGHT_PASSES
                and not getattr(vl, flag)]
@@ -280,7 +283,7 @@ def setup(scene):
     vl = render_layer(scene)
     vl.use_pass_normal = True
     vl.use_pass_z = True
-    if scene.expressive.deferred_style != 'NONE':
+    if scene.expressive.deferred_style in PASS_STYLES:
         for flag, _, _ in LIGHT_PASSES:
             if hasattr(vl, flag):
                 setattr(vl, flag, True)
@@ -394,6 +397,8 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
     _link(tree, source, node.inputs["Image"])
     _link(tree, rl.outputs["Image"], node.inputs["Combined"])
     for _, name5, name4 in LIGHT_PASSES:
+        if node.inputs.get(name5) is None:
+            continue
         sock = rl.outputs.get(name5 if compat.IS_5 else name4)
         if sock is not None and sock.enabled:
             _link(tree, sock, node.inputs[name5])
@@ -401,13 +406,16 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
             for link in list(node.inputs[name5].links):
                 tree.links.remove(link)
     for name in ("Mean", "k1", "k2", "Direction 1"):
-        _link(tree, dnode.outputs[name], node.inputs[name])
+        if node.inputs.get(name) is not None:
+            _link(tree, dnode.outputs[name], node.inputs[name])
     _set_inputs(node, {"Curvature Scale": float(st.deferred_curvature_scale),
                        "Anisotropy": float(st.deferred_anisotropy),
                        "Diffuse Strength": float(st.deferred_diffuse_strength),
                        "Diffuse Invariance": float(st.deferred_diffuse_invariance),
                        "Specular Strength": float(st.deferred_specular_strength),
-                       "Specular Invariance": float(st.deferred_specular_invariance)})
+                       "Specular Invariance": float(st.deferred_specular_invariance),
+                       "Contrast": float(st.deferred_contrast), "Levels": float(st.deferred_levels),
+                       "Sharpness": float(st.deferred_sharpness)})
     return node.outputs["Image"]
 
 

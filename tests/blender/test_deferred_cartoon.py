@@ -1,0 +1,80 @@
+"""Deferred mean-curvature cartoon on the render's own lighting (issue 11).
+
+The group against ``core.toon`` on given arrays, and a render with two
+lamps of different colours: the styled frame follows each lamp's colour and
+direction, which a style driven by one light-direction input could not.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import compositor_eval as ce  # noqa: E402
+from bpy_scenes import add_camera, add_sphere, reset  # noqa: E402
+from expressive_addon.blender import compat  # noqa: E402
+from expressive_addon.blender.compositor import setup  # noqa: E402
+from expressive_addon.core import toon  # noqa: E402
+
+pytestmark = pytest.mark.usefixtures("registered")
+GROUP = "Expressive Mean Curvature Cartoon (Deferred)"
+
+
+def test_cartoon_matches_numpy():
+    rng = np.random.default_rng(3)
+    H, W = 24, 32
+    L = rng.uniform(0.0, 1.0, (H, W, 3)).astype(np.float32)
+    mean = rng.uniform(-0.1, 0.1, (H, W)).astype(np.float32)
+    res = ce.evaluate(GROUP, {"Combined": L, "Image": L, "Mean": mean},
+                      ["Styled.R", "Styled.G", "Styled.B", "Image.R"], size=(W, H),
+                      values={"Contrast": 0.6, "Curvature Scale": 12.0, "Levels": 4.0, "Sharpness": 15.0})
+    ref = toon.soft_quantise(toon.mean_curvature_cartoon(L, mean[..., None], 12.0, 0.6), 4, 15.0)
+    got = np.dstack([res["Styled.R"], res["Styled.G"], res["Styled.B"]])
+    assert np.abs(got - ref).max() < 1e-4
+    assert np.abs(res["Image.R"] - ref[..., 0]).max() < 1e-4          # Image = Combined here
+
+
+def _two_lamps(colour_left, left_angle=-0.8):
+    sc = reset()
+    add_camera(sc, 'ORTHO')
+    add_sphere(sc)
+    for name, colour, angle in (("Left", colour_left, left_angle), ("Right", (0.1, 0.2, 1.0), 0.8)):
+        lamp = bpy.data.objects.new(name, bpy.data.lights.new(name, 'SUN'))
+        lamp.data.color = colour
+        lamp.data.energy = 3.0
+        lamp.rotation_euler = (0.0, angle, 0.0)
+        sc.collection.objects.link(lamp)
+    sc.render.engine = 'CYCLES'
+    sc.cycles.samples = 4
+    sc.cycles.use_denoising = False
+    sc.render.resolution_x, sc.render.resolution_y = 48, 36
+    sc.view_settings.view_transform = 'Standard'
+    sc.render.image_settings.file_format = 'OPEN_EXR'
+    sc.render.image_settings.color_depth = '32'
+    sc.render.compositor_device = 'CPU'
+    sc.expressive.deferred_style = 'MEAN_CURVATURE_CARTOON'
+    sc.expressive.iterations = 2
+    res = setup.setup(sc)
+    tree = res["tree"]
+    out = next(n for n in tree.nodes if n.bl_idname in ('NodeGroupOutput', 'CompositorNodeComposite'))
+    sep = tree.nodes.new('CompositorNodeSeparateColor')
+    tree.links.new(res["deferred"].outputs["Styled"], sep.inputs[0])
+    return np.dstack(ce.render_channels(sc, tree, out.inputs[0], [sep.outputs[i] for i in range(3)]))
+
+
+def test_two_lamps_of_different_colours_drive_the_cartoon():
+    red = _two_lamps((1.0, 0.1, 0.1))
+    green = _two_lamps((0.1, 1.0, 0.1))
+    turned = _two_lamps((1.0, 0.1, 0.1), left_angle=0.8)       # the red lamp moves to the right
+    H, W = red.shape[:2]
+    left = (slice(H // 2 - 3, H // 2 + 3), slice(W // 2 - 12, W // 2 - 8))
+    right = (slice(H // 2 - 3, H // 2 + 3), slice(W // 2 + 8, W // 2 + 12))
+    # the left side is lit by the left lamp: its colour follows that lamp
+    assert red[left][..., 0].mean() > red[left][..., 1].mean() + 0.1
+    assert green[left][..., 1].mean() > green[left][..., 0].mean() + 0.1
+    # the right side is the blue lamp's, whatever the left lamp's colour
+    assert np.abs(red[right] - green[right]).mean() < 0.1
+    # and the left lamp's direction matters: turned away, its red leaves the left side
+    assert turned[left][..., 0].mean() < red[left][..., 0].mean() - 0.1
