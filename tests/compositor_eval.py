@@ -42,13 +42,19 @@ def prepare_scene(W, H, device='CPU'):
     sc.cycles.samples = 1
     sc.render.resolution_x, sc.render.resolution_y = W, H
     sc.render.resolution_percentage = 100
+    exr_output(sc, device)
+    sc.render.film_transparent = True
+    return sc
+
+
+def exr_output(sc, device='CPU'):
+    """Scene-linear float output: 32-bit EXR, Standard view transform, the given
+    compositor device."""
     sc.render.image_settings.file_format = 'OPEN_EXR'
     sc.render.image_settings.color_depth = '32'
     sc.render.image_settings.exr_codec = 'ZIP'
     sc.view_settings.view_transform = 'Standard'
     sc.render.compositor_device = device
-    sc.render.film_transparent = True
-    return sc
 
 
 def render_channels(sc, tree, out_socket, sources):

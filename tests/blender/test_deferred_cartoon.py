@@ -50,10 +50,7 @@ def _two_lamps(colour_left, left_angle=-0.8):
     sc.cycles.samples = 4
     sc.cycles.use_denoising = False
     sc.render.resolution_x, sc.render.resolution_y = 48, 36
-    sc.view_settings.view_transform = 'Standard'
-    sc.render.image_settings.file_format = 'OPEN_EXR'
-    sc.render.image_settings.color_depth = '32'
-    sc.render.compositor_device = 'CPU'
+    ce.exr_output(sc)
     sc.expressive.deferred_style = 'MEAN_CURVATURE_CARTOON'
     sc.expressive.iterations = 2
     res = setup.setup(sc)

@@ -54,10 +54,7 @@ def _scene(engine):
     world = bpy.data.worlds.new("World")
     sc.world = world
     compat.ensure_node_tree(world).nodes["Background"].inputs["Color"].default_value = (0.2, 0.25, 0.3, 1)
-    sc.view_settings.view_transform = 'Standard'
-    sc.render.image_settings.file_format = 'OPEN_EXR'
-    sc.render.image_settings.color_depth = '32'
-    sc.render.compositor_device = 'CPU'
+    ce.exr_output(sc)
     sc.expressive.deferred_style = 'RADIANCE_SCALING'
     sc.expressive.iterations = 3
     return sc
