@@ -411,6 +411,7 @@ def render_scan_extras(scene, frame, out_dir, blend_path, percentage, samples, l
         written.append(images.write_png(os.path.join(out_dir, "scan_freestyle.png"),
                                         over_white(fs)))
         log("  scan Freestyle: %.1f s, %dx%d" % (time.time() - t0, p.shape[1], p.shape[0]))
+        written += render_scan_compositor(scene, frame, out_dir, percentage, samples, log)
         matrices = lines_stage.object_matrices(scene, p.object_names)
         shipped = presets.shipped()
         for name, path in sorted(shipped.items()):
@@ -445,6 +446,52 @@ def render_scan_extras(scene, frame, out_dir, blend_path, percentage, samples, l
         log("  scan preset %r (render command): %.1f s" % (name, time.time() - t0))
     import shutil
     shutil.rmtree(os.path.join(out_dir, "scan_preset_frames"), ignore_errors=True)
+    return written
+
+
+def render_scan_compositor(scene, frame, out_dir, percentage, samples, log):
+    """The compositor path on the scan: Set Up Expressive Compositing with a contour
+    and a ridge layer, then Blender's own render (what F12 and ``blender -b -a``
+    write), plain and with the deferred radiance scaling. Blender 5.x draws the
+    lines; 4.5 gets the deferred style only."""
+    from expressive_addon.blender.compositor import groups, setup
+    written = []
+    r = scene.render
+    saved = (r.filepath, r.image_settings.file_format, r.resolution_percentage, scene.frame_current,
+             r.compositor_device, scene.expressive.descriptor_scale)
+    st = scene.expressive
+    st.line_layers.clear()
+    st.descriptor_scale = 0.006          # the scan's fine noise is below this scale
+    r.compositor_device = 'CPU'          # this machine's GPU device is software OpenGL
+    for kind, size, colour, threshold in (("contour", 3.0, (0.0, 0.0, 0.0), 0.1),
+                                          ("ridge", 1.5, (0.25, 0.12, 0.05), 0.4)):
+        layer = st.line_layers.add()
+        layer.name, layer.kind, layer.size, layer.color = kind.title(), kind, size, colour
+        layer.threshold = threshold
+    try:
+        r.image_settings.file_format = 'PNG'
+        r.resolution_percentage = int(percentage)
+        scene.frame_set(frame)
+        scene.cycles.samples = samples
+        for style, name in (('NONE', "scan_compositor.png"),
+                            ('RADIANCE_SCALING', "scan_compositor_deferred_rs.png")):
+            st.deferred_style = style
+            st.deferred_diffuse_strength = st.deferred_specular_strength = 3.0
+            t0 = time.time()
+            setup.setup(scene)
+            r.filepath = os.path.join(out_dir, name)
+            bpy.ops.render.render(write_still=True)
+            written.append(r.filepath)
+            log("  scan compositor (%s%s): %.1f s" % (
+                style.lower(), "" if groups.lines_supported() else ", no lines on 4.5",
+                time.time() - t0))
+    finally:
+        setup.remove(scene)
+        st.deferred_style = 'NONE'
+        st.line_layers.clear()
+        r.filepath, r.image_settings.file_format, r.resolution_percentage, _f, dev, scale = saved
+        r.compositor_device, st.descriptor_scale = dev, scale
+        scene.frame_set(_f)
     return written
 
 
