@@ -2,7 +2,8 @@
 
 Fields are compared pixel for pixel on analytic normal and depth maps (fed
 as images) on both compositor devices, and on a real render whose camera
-is rotated (the camera-space transform inside the tree). Tolerances: the
+is rotated (the camera-space transform inside the tree) and on the relief
+and wavy demos. Tolerances: the
 curvatures within 2e-5 of a range of about 0.07 (float32 rounding of two
 different operation orders), the weights within 1e-4; directions agree up
 to sign (|dot| > 0.999) where the tensor is anisotropic (k1 - k2 above 10 %
@@ -138,31 +139,22 @@ def test_reference_height_rescales_the_steps():
     assert e2 < 0.25 * e0
 
 
-def test_rendered_sphere_rotated_camera_matches_numpy():
-    """Render Layers Normal (world space) and Depth into the group: the camera
-    transform inside the tree (5.x: Active Camera; 4.5: drivers) gives the
-    camera-space normals that the NumPy path reads from its passes."""
-    sc = reset()
-    add_camera(sc, 'ORTHO', location=(5, 0, 0), rotation=(math.pi / 2, 0, math.pi / 2))
-    add_sphere(sc)
-    add_light(sc)
-    W, H = 48, 36
+def _rendered_parity(sc, N=5, foreshortening=0.4, size=(48, 36)):
+    """Render Layers Normal (world space) and Depth into the group, against the
+    NumPy descriptor of the passes the Python path reads from the same render."""
+    W, H = size
     sc.render.engine = 'CYCLES'
     sc.cycles.samples = 1
     sc.cycles.filter_width = 0.01
     sc.render.resolution_x, sc.render.resolution_y = W, H
     sc.render.resolution_percentage = 100
     ref_passes = passes.render_passes(sc, samples=1)
-    N = 5
     ref = _reference(ref_passes.normal, np.where(np.isfinite(ref_passes.depth), ref_passes.depth, 1e10),
-                     iterations=N, foreshortening=0.4)
+                     iterations=N, foreshortening=foreshortening)
     vl = sc.view_layers[0]
     vl.use_pass_normal = True
     vl.use_pass_z = True
-    for k, v in (("file_format", 'OPEN_EXR'), ("color_depth", '32')):
-        setattr(sc.render.image_settings, k, v)
-    sc.view_settings.view_transform = 'Standard'
-    sc.render.compositor_device = 'CPU'
+    ce.exr_output(sc)
     tree, out, _ = compat.ensure_compositor_tree(sc)
     rl = next(nd for nd in tree.nodes if nd.bl_idname == 'CompositorNodeRLayers')
     node = tree.nodes.new('CompositorNodeGroup')
@@ -170,14 +162,37 @@ def test_rendered_sphere_rotated_camera_matches_numpy():
     tree.links.new(rl.outputs["Normal"], node.inputs["Normal"])
     tree.links.new(rl.outputs["Depth"], node.inputs["Depth"])
     node.inputs["Iterations"].default_value = N
-    node.inputs["Foreshortening"].default_value = 0.4
+    node.inputs["Foreshortening"].default_value = foreshortening
     sep = tree.nodes.new('ShaderNodeSeparateXYZ')
     tree.links.new(node.outputs["Direction 1"], sep.inputs[0])
     src = [node.outputs[k] for k in FIELDS[:7]] + [sep.outputs[0], sep.outputs[1]]
     planes = ce.render_channels(sc, tree, out.inputs[0], src)
     res = dict(zip(FIELDS, planes))
     _compare(res, ref)
+    return ref
+
+
+def test_rendered_sphere_rotated_camera_matches_numpy():
+    """The camera transform inside the tree (5.x: Active Camera; 4.5: drivers)
+    gives the camera-space normals that the NumPy path reads from its passes."""
+    sc = reset()
+    add_camera(sc, 'ORTHO', location=(5, 0, 0), rotation=(math.pi / 2, 0, math.pi / 2))
+    add_sphere(sc)
+    add_light(sc)
+    ref = _rendered_parity(sc)
     assert ref["_ref"].valid.sum() > 300
+
+
+@pytest.mark.parametrize("demo", ["relief", "wavy"])
+def test_rendered_demo_scenes_match_numpy(demo):
+    """The relief and wavy demos (perspective cameras, a tablet with engraved
+    letters, a wavy height field), small: the same fields as NumPy."""
+    from demo_blend import build_demos
+    sc = reset()
+    getattr(build_demos, "build_" + demo)(sc)
+    ref = _rendered_parity(sc, N=6, size=(64, 48))
+    assert ref["_ref"].valid.sum() > 1000
+    assert np.abs(ref["k1"]).max() > 0.02          # curved detail to compare
 
 
 def test_importance_from_depth_group_matches_numpy():

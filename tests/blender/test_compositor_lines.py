@@ -133,3 +133,24 @@ def test_ink_layer_is_profile_ink_and_lays_over_the_image():
     a, b = ref > 0.5, splat > 0.5
     near = line_metrics.dilate(a, 1)
     assert b.sum() > 100 and (near & b).sum() / b.sum() > 0.98
+
+
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
+def test_ramp_colour_follows_the_profile_height():
+    """Ramp colours as brushes.render: Low to High over the profile height."""
+    n, depth, img = _scene_maps()
+    desc, p = _reference("contour", n, depth, img, 0, 4)
+    lo, hi = 0.002, 0.02
+    low, high = np.array([1.0, 0.5, 0.0]), np.array([0.0, 0.2, 1.0])
+    res = ce.evaluate(groups.LINES, {"Depth": depth, "Image": img, "Silhouette": desc.silhouette},
+                      ["Layer.R", "Layer.B", "Layer.A"], size=(W, H), camera=True,
+                      params=groups.lines_params("contour", 4, 0, "ramp"),
+                      values={"Size": 2.5, "Ramp Low Colour": list(low) + [1.0],
+                              "Ramp High Colour": list(high) + [1.0], "Ramp Low": lo, "Ramp High": hi})
+    alpha = brushes.profile_ink(p, 2.5)
+    t = np.clip((p.height - lo) / (hi - lo), 0, 1)
+    for ch, key in ((0, "Layer.R"), (2, "Layer.B")):
+        ref = (low[ch] + (high[ch] - low[ch]) * t) * alpha
+        assert np.abs(res[key] - ref)[B].max() < 1e-2
+    drawn = alpha > 0.5
+    assert (t[drawn] < 0.3).any() and (t[drawn] > 0.7).any()     # both ends of the ramp show

@@ -18,7 +18,7 @@ LINES = "Expressive Lines (Compositor)"
 #: Line kinds the compositor draws (all of table 7.1).
 KINDS = core_lines.KINDS
 #: Where a line's colour comes from.
-COLOURS = ("fixed", "render")
+COLOURS = ("fixed", "render", "ramp")
 
 
 def lines_supported():

@@ -145,8 +145,6 @@ def layer_limits(layer):
         out.append("%s weight is drawn as ink by the compositor" % layer.mode.title())
     if layer.footprint != 'disk':
         out.append("the %s footprint is drawn as a round brush" % layer.footprint.lower())
-    if layer.color_source == 'RAMP':
-        out.append("ramp colours are drawn in the High colour")
     if layer.strong > layer.threshold or layer.min_length > 0:
         out.append("no hysteresis or minimum length (specks are kept): the compositor cannot "
                    "follow lines; raise Threshold instead")
@@ -192,12 +190,15 @@ def layer_values(scene, layer):
     spec = layer.to_spec()
     h = _height_100(scene)
     steps = spec.effective_iterations(h, 1.0)
-    colour = "render" if layer.color_source == 'RENDER' else "fixed"
+    colour = {'RENDER': "render", 'RAMP': "ramp"}.get(layer.color_source, "fixed")
     params = groups.lines_params(layer.kind, layer.samples, steps, colour)
-    rgb = layer.ramp_high if layer.color_source == 'RAMP' else layer.color
+    ref = spec.reference_height
     values = {"Iterations": float(params["steps"]), "Reference Height": float(h),
-              "Threshold": float(spec.threshold) * spec.reference_height,
-              "Size": float(layer.size), "Colour": _linear(rgb) + [1.0],
+              "Threshold": float(spec.threshold) * ref,
+              "Size": float(layer.size), "Colour": _linear(layer.color) + [1.0],
+              "Ramp Low Colour": _linear(layer.ramp_low) + [1.0],
+              "Ramp High Colour": _linear(layer.ramp_high) + [1.0],
+              "Ramp Low": float(spec.threshold) * ref, "Ramp High": ref,
               "Opacity": float(layer.opacity)}
     return params, values
 
