@@ -83,7 +83,12 @@ __all__ = [
     "composite",
     "band_coverage",
     "profile_ink",
+    "profile_gathered",
+    "GATHER_TAPS",
 ]
+
+#: Quadrature points across a brush in :func:`profile_gathered`.
+GATHER_TAPS = 9
 
 MODES = ("ink", "pencil", "airbrush", "custom")
 FOOTPRINTS = ("disk", "square", "soft", "rough")
@@ -810,6 +815,54 @@ def profile_ink(profiles: Profiles, size=3.0, *, threshold=0.0, opacity=1.0,
     ok &= np.asarray(profiles.height) > _F32(threshold)
     cov = band_coverage(np.abs(np.asarray(profiles.offset, _F32)), size, filter_width)
     return (cov * ok * _F32(opacity)).astype(_F32)
+
+
+def profile_gathered(profiles: Profiles, mode="pencil", size=3.0, *, height_scale=1.0,
+                     pencil_sigma=1.0, sigma_scale=1.0, sigma_max=8.0, min_height=0.0,
+                     min_curvature=1e-4, opacity=1.0, taps=GATHER_TAPS):
+    """Pencil or airbrush alpha (H, W) float32 gathered by each pixel from its
+    *own* profile: eq. 8.1's sum of the weights of the pixels whose round
+    brush (diameter ``size``) covers it, for a straight line, is
+
+        I(s) = int w(t) chord(t - s) dt,   chord(u) = 2 sqrt(r^2 - u^2),  r = size / 2,
+
+    with s = |offset| the pixel's distance to the skeleton and w the weight
+    of :func:`weights` (pencil: lambda = clip(height / height_scale),
+    sigma = ``pencil_sigma``; airbrush: lambda = 1, sigma = sigma_scale /
+    sqrt(|p''|) clipped to [0.5, sigma_max]) at distance t from it: the
+    cross-section's pixels, one per pixel of line. Evaluated by the midpoint
+    rule on ``taps`` points across the brush, then tone mapped (min(1, I)),
+    times ``opacity``. It is what the compositor's lines group computes for
+    these modes (a compositor gathers; :func:`render` scatters); along a
+    line the two agree up to the pixel sampling of the sum."""
+    if mode not in ("pencil", "airbrush"):
+        raise ValueError(f"mode must be 'pencil' or 'airbrush'; got {mode!r}")
+    if not (np.isfinite(size) and size > 0):
+        raise ValueError(f"size must be finite and > 0; got {size!r}")
+    ok = np.asarray(profiles.valid, bool) & (np.abs(profiles.curvature) >= min_curvature)
+    ok &= np.asarray(profiles.height) > _F32(min_height)
+    s = np.abs(np.asarray(profiles.offset, _F32))
+    if mode == "pencil":
+        if not height_scale > 0:
+            raise ValueError(f"height_scale must be > 0; got {height_scale!r}")
+        lam = np.clip(np.asarray(profiles.height, _F32) / _F32(height_scale), 0, 1)
+        sig = np.full(s.shape, _F32(pencil_sigma))
+    else:
+        lam = np.ones(s.shape, _F32)
+        with np.errstate(divide="ignore"):
+            sig = _F32(sigma_scale) / np.sqrt(np.abs(np.asarray(profiles.curvature, _F32)))
+        sig = np.clip(np.where(np.isfinite(sig), sig, sigma_max), 0.5, sigma_max).astype(_F32)
+    r = _F32(0.5 * size)
+    dt = _F32(2.0 * r / taps)
+    inv = _F32(-0.5) / (sig * sig)
+    acc = np.zeros(s.shape, _F32)
+    for j in range(taps):
+        u = _F32(-1.0 + (2 * j + 1) / taps)
+        chord = _F32(2.0) * r * np.sqrt(_F32(1.0) - u * u) * dt
+        t = s + r * u
+        acc += np.exp(t * t * inv) * chord
+    out = np.minimum(lam * acc, _F32(1.0)) * ok * _F32(opacity)
+    return out.astype(_F32)
 
 
 def _accumulate_coverage(H, W, idx, wa, col, tx, ty, sa, centre_off=None, disp=None,

@@ -154,3 +154,32 @@ def test_ramp_colour_follows_the_profile_height():
         assert np.abs(res[key] - ref)[B].max() < 1e-2
     drawn = alpha > 0.5
     assert (t[drawn] < 0.3).any() and (t[drawn] > 0.7).any()     # both ends of the ramp show
+
+
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
+@pytest.mark.parametrize("mode", ["pencil", "airbrush"])
+def test_pencil_and_airbrush_are_profile_gathered(mode):
+    """Pencil and airbrush weights as brushes.profile_gathered (eq. 8.1 gathered
+    from the pixel's own profile). Pencil is close to the splatting renderer
+    (mean difference 0.16 where either draws); the airbrush's spread is cut
+    where the profiles end (k px from the skeleton), so it lies inside the
+    splat's."""
+    n, depth, img = _scene_maps()
+    desc, p = _reference("ridge", n, depth, img, 0, 4)
+    hs = float(np.percentile(p.height[p.valid], 90))
+    res = ce.evaluate(groups.LINES, {"Depth": depth, "Image": img, "Silhouette": desc.silhouette,
+                                     "k1": desc.k1, "Direction 1": np.dstack([desc.dir1, np.zeros((H, W), np.float32)]),
+                                     "Valid": desc.valid.astype(np.float32)},
+                      ["Layer.A"], size=(W, H), camera=True,
+                      params=groups.lines_params("ridge", 4, 0, "fixed", mode),
+                      values={"Size": 3.0, "Height Scale": hs, "Softness": 1.2, "Sigma Scale": 0.15})
+    kw = dict(height_scale=hs, pencil_sigma=1.2, sigma_scale=0.15)
+    ref = brushes.profile_gathered(p, mode, 3.0, **kw)
+    assert ref.max() > 0.5
+    assert np.abs(res["Layer.A"] - ref)[B].max() < 1e-2
+    splat = brushes.render(p, mode, size=3.0, **kw)[..., 3]
+    if mode == "pencil":
+        on = (ref > 0.3) | (splat > 0.3)
+        assert np.abs(ref - splat)[on].mean() < 0.2
+    else:   # the airbrush's wide spread reaches beyond the profiles (k px): the gathered form is inside it
+        assert ((splat > 0.3)[ref > 0.3]).mean() > 0.95

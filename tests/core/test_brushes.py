@@ -427,3 +427,34 @@ def test_skeleton_anchor_falls_back_to_a_finite_neighbour():
     out = brushes._nearest(A, np.array([1.0, 2.0]), np.array([1.6, 1.4]))
     assert np.all(np.isfinite(out))
     assert np.allclose(out[0], A[1, 1]) and np.allclose(out[1], A[2, 1])
+
+
+def _line_profiles(offsets, height=1.0, curvature=-1.0):
+    """One row of pixels at signed distances ``offsets`` from a straight skeleton."""
+    off = np.asarray(offsets, np.float32)[None, :]
+    n = off.shape[1]
+    d = np.zeros((1, n, 2), np.float32)
+    d[..., 0] = 1
+    return Profiles(offset=off, height=np.full((1, n), height, np.float32),
+                    curvature=np.full((1, n), curvature, np.float32), step=np.ones((1, n), np.float32),
+                    direction=d, valid=np.ones((1, n), bool))
+
+
+def test_profile_gathered_integrates_the_brush_over_the_line():
+    """A flat weight (huge sigma) gathers lambda x the disk's area; a narrow one
+    falls with the distance to the skeleton; invalid profiles draw nothing."""
+    p = _line_profiles([0.0, 0.5, 1.0, 2.0, 4.0], height=0.01)
+    flat = brushes.profile_gathered(p, "pencil", 2.0, height_scale=1.0, pencil_sigma=1e6)
+    assert np.allclose(flat, 0.01 * np.pi, rtol=0.03)
+    narrow = brushes.profile_gathered(_line_profiles([0.0, 0.5, 1.0, 2.0, 4.0], height=0.2), "pencil",
+                                      3.0, height_scale=1.0, pencil_sigma=0.5)[0]
+    assert narrow[0] < 1 and np.all(np.diff(narrow) < 0) and narrow[-1] < 1e-6
+    # on the skeleton: lambda int exp(-t^2 / (2 sigma^2)) 2 sqrt(r^2 - t^2) dt, finely integrated
+    t = np.linspace(-1.5, 1.5, 20001)
+    exact = 0.2 * np.sum(np.exp(-t * t / (2 * 0.25)) * 2 * np.sqrt(np.maximum(2.25 - t * t, 0))) * (t[1] - t[0])
+    assert narrow[0] == pytest.approx(exact, rel=0.02)
+    q = _line_profiles([0.0])
+    q.valid[:] = False
+    assert brushes.profile_gathered(q, "airbrush", 3.0).max() == 0
+    with pytest.raises(ValueError, match="pencil' or 'airbrush"):
+        brushes.profile_gathered(p, "ink")

@@ -15,7 +15,8 @@ from ..pipeline import handlers
 from . import setup
 
 _LAYER_FIELDS = ("enabled", "kind", "iterations", "relative_scale", "samples", "size", "threshold",
-                 "height_scale", "color_source", "color", "ramp_low", "ramp_high", "opacity", "mode")
+                 "height_scale", "color_source", "color", "ramp_low", "ramp_high", "opacity", "mode",
+                 "pencil_sigma")
 _last = {}
 
 

@@ -142,7 +142,8 @@ def layer_limits(layer):
     Python stage (the Python stage stays the reference)."""
     out = []
     if layer.mode != 'ink':
-        out.append("%s weight is drawn as ink by the compositor" % layer.mode.title())
+        out.append("%s weights are gathered from each pixel's own profile (no round line ends)"
+                   % layer.mode.title())
     if layer.footprint != 'disk':
         out.append("the %s footprint is drawn as a round brush" % layer.footprint.lower())
     if layer.strong > layer.threshold or layer.min_length > 0:
@@ -191,7 +192,7 @@ def layer_values(scene, layer):
     h = _height_100(scene)
     steps = spec.effective_iterations(h, 1.0)
     colour = {'RENDER': "render", 'RAMP': "ramp"}.get(layer.color_source, "fixed")
-    params = groups.lines_params(layer.kind, layer.samples, steps, colour)
+    params = groups.lines_params(layer.kind, layer.samples, steps, colour, layer.mode)
     ref = spec.reference_height
     values = {"Iterations": float(params["steps"]), "Reference Height": float(h),
               "Threshold": float(spec.threshold) * ref,
@@ -199,7 +200,8 @@ def layer_values(scene, layer):
               "Ramp Low Colour": _linear(layer.ramp_low) + [1.0],
               "Ramp High Colour": _linear(layer.ramp_high) + [1.0],
               "Ramp Low": float(spec.threshold) * ref, "Ramp High": ref,
-              "Opacity": float(layer.opacity)}
+              "Opacity": float(layer.opacity), "Height Scale": ref,
+              "Softness": float(layer.pencil_sigma)}
     return params, values
 
 
@@ -355,7 +357,8 @@ def sync(scene, tree=None, out=None, rl=None):
         params, values = layer_values(scene, layer)
         if node.node_tree is None or _params_of(node.node_tree) != params:
             node.node_tree = groups.ensure_lines_group(params["kind"], params["samples"],
-                                                       params["steps"], params["colour"])
+                                                       params["steps"], params["colour"],
+                                                       params["mode"])
         node.label = "Expressive Lines: %s" % layer.name
         node.location = (out.location.x - 260 * (len(layers) - i) - 40, out.location.y - 500)
         _set_inputs(node, values)
