@@ -183,3 +183,29 @@ def test_pencil_and_airbrush_are_profile_gathered(mode):
         assert np.abs(ref - splat)[on].mean() < 0.2
     else:   # the airbrush's wide spread reaches beyond the profiles (k px): the gathered form is inside it
         assert ((splat > 0.3)[ref > 0.3]).mean() > 0.95
+
+
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
+def test_interruptions_and_paper_follow_the_surface():
+    """Amount 0 leaves the layer as it is, and interruptions break lines: some
+    line pixels lose most of their ink, others keep it, none gains any. (The
+    noise is read at the skeleton point's surface position, by construction.)"""
+    n, depth, img = _scene_maps()
+    desc, p = _reference("contour", n, depth, img, 0, 4)
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    pos = np.dstack([xx * 0.05, -yy * 0.05, depth * 0.01]).astype(np.float32)   # a surface position
+    base = {"Depth": depth, "Image": img, "Silhouette": desc.silhouette, "Position": pos}
+    vals = {"Size": 2.5, "Noise Scale": 0.3}
+    plain = ce.evaluate(groups.LINES, base, ["Layer.A"], size=(W, H), camera=True,
+                        params=groups.lines_params("contour", 4, 0), values=vals)["Layer.A"]
+    zero = ce.evaluate(groups.LINES, base, ["Layer.A"], size=(W, H), camera=True,
+                       params=groups.lines_params("contour", 4, 0),
+                       values=dict(vals, Interruptions=0.0, Paper=0.0))["Layer.A"]
+    broken = ce.evaluate(groups.LINES, base, ["Layer.A"], size=(W, H), camera=True,
+                         params=groups.lines_params("contour", 4, 0),
+                         values=dict(vals, Interruptions=1.0))["Layer.A"]
+    assert np.array_equal(plain, zero)
+    ink = plain > 0.5
+    ratio = broken[ink] / plain[ink]
+    assert (ratio < 0.4).mean() > 0.1 and (ratio > 0.6).mean() > 0.1
+    assert np.all(broken <= plain + 1e-6)

@@ -16,7 +16,7 @@ from . import setup
 
 _LAYER_FIELDS = ("enabled", "kind", "iterations", "relative_scale", "samples", "size", "threshold",
                  "height_scale", "color_source", "color", "ramp_low", "ramp_high", "opacity", "mode",
-                 "pencil_sigma")
+                 "pencil_sigma", "paper", "interruptions", "noise_scale", "seed")
 _last = {}
 
 

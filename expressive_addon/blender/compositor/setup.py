@@ -149,11 +149,14 @@ def layer_limits(layer):
     if layer.strong > layer.threshold or layer.min_length > 0:
         out.append("no hysteresis or minimum length (specks are kept): the compositor cannot "
                    "follow lines; raise Threshold instead")
-    noisy = [n for n, v in (("paper", layer.paper), ("interruptions", layer.interruptions),
-                            ("colour jitter", layer.color_jitter), ("wobble", layer.wobble),
+    noisy = [n for n, v in (("colour jitter", layer.color_jitter), ("wobble", layer.wobble),
                             ("wobble rotation", layer.wobble_rotation)) if v > 0]
     if noisy:
         out.append("%s stay%s on the Python stage" % (", ".join(noisy), "s" if len(noisy) == 1 else ""))
+    if layer.paper > 0 or layer.interruptions > 0:
+        out.append("paper and interruptions use Blender's noise on the world-space Position pass: "
+                   "the same kind of grain and breaks as the Python stage's, not the same ones, and "
+                   "they slide on objects that move")
     return out
 
 
@@ -201,7 +204,9 @@ def layer_values(scene, layer):
               "Ramp High Colour": _linear(layer.ramp_high) + [1.0],
               "Ramp Low": float(spec.threshold) * ref, "Ramp High": ref,
               "Opacity": float(layer.opacity), "Height Scale": ref,
-              "Softness": float(layer.pencil_sigma)}
+              "Softness": float(layer.pencil_sigma), "Interruptions": float(layer.interruptions),
+              "Paper": float(layer.paper), "Noise Scale": float(layer.noise_scale),
+              "Seed": float(layer.seed)}
     return params, values
 
 
@@ -367,6 +372,13 @@ def sync(scene, tree=None, out=None, rl=None):
             _link(tree, d[name], node.inputs[name])
         _link(tree, rl.outputs["Depth"], node.inputs["Depth"])
         _link(tree, rl.outputs["Normal"], node.inputs["Normal"])
+        if layer.paper > 0 or layer.interruptions > 0:
+            vl = render_layer(scene)
+            if hasattr(vl, "use_pass_position") and not vl.use_pass_position:
+                vl.use_pass_position = True
+            pos = rl.outputs.get("Position")
+            if pos is not None:
+                _link(tree, pos, node.inputs["Position"])
         nodes.append(node)
     for node in old[len(layers):]:          # ours only: layers removed or disabled
         tree.nodes.remove(node)
