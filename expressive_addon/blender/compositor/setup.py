@@ -72,10 +72,10 @@ def render_layer(scene):
     return next((vl for vl in scene.view_layers if vl.use), scene.view_layers[0])
 
 
-def check(scene):
+def check(scene, passes=True):
     """``[(level, message)]``: what stops ('ERROR') or limits ('WARNING') the
-    compositor path in ``scene``. Passes are only checked once set up (set-up
-    turns them on)."""
+    compositor path in ``scene``. Passes are checked once the scene is set up
+    and ``passes`` is true (set-up itself turns them on)."""
     out = []
     cam = scene.camera
     if cam is None:
@@ -88,7 +88,7 @@ def check(scene):
         out.append(('WARNING', "Render Region is on: the compositor sees only the region, so "
                                "lines are cut at its edge and the scale follows its height. "
                                "Turn Render Region off for final frames"))
-    if is_set_up(scene):
+    if passes and is_set_up(scene):
         vl = render_layer(scene)
         missing = [name for name, on in (("Normal", vl.use_pass_normal), ("Z (Depth)", vl.use_pass_z))
                    if not on]
@@ -101,7 +101,7 @@ def check(scene):
                                      "them" if len(missing) > 1 else "it",
                                      "them" if len(missing) > 1 else "it")))
     st = scene.expressive
-    if is_set_up(scene) and st.deferred_style in PASS_STYLES:
+    if passes and is_set_up(scene) and st.deferred_style in PASS_STYLES:
         vl = render_layer(scene)
         off = [name for flag, name, _ in LIGHT_PASSES if flag in REQUIRED_LIGHT_PASSES
                and not getattr(vl, flag)]
@@ -285,7 +285,7 @@ def setup(scene):
     ``descriptor`` (node), ``lines`` (nodes), ``created`` (whether the tree is
     new), ``views`` (3D views whose viewport compositor was turned on) and
     ``warnings``. Raises :class:`SetupError` on a scene that cannot work."""
-    errors = [m for level, m in check(scene) if level == 'ERROR' and "pass" not in m]
+    errors = [m for level, m in check(scene, passes=False) if level == 'ERROR']
     if errors:
         raise SetupError(errors[0])
     vl = render_layer(scene)
