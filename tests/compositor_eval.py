@@ -14,7 +14,9 @@ import tempfile
 import bpy
 import numpy as np
 
+from bpy_scenes import add_camera, add_light, add_sphere, reset
 from expressive_addon.blender import compat
+from expressive_addon.blender.compositor import setup
 from expressive_addon.blender.passes_io import exr
 
 
@@ -122,3 +124,50 @@ def evaluate(group_name, inputs, outputs, *, size, device='CPU', values=None, pa
         sources.append(sock)
     planes = render_channels(sc, tree, out.inputs[0], sources)
     return dict(zip(outputs, planes))
+
+
+# --------------------------------------------------------------------------
+# rendered scenes with light passes (the deferred styles)
+
+
+def lit_glossy_sphere(engine):
+    """A sphere with a glossy orange material, a sun and a grey-blue world, 48x36,
+    whose light passes multiply back exactly (Cycles: no denoising, 0.01 px filter)."""
+    sc = reset()
+    add_camera(sc, 'PERSP')
+    sphere = add_sphere(sc)
+    add_light(sc)
+    mat = bpy.data.materials.new("Glossy")
+    bsdf = compat.ensure_node_tree(mat).nodes.get("Principled BSDF")
+    bsdf.inputs["Base Color"].default_value = (0.7, 0.4, 0.2, 1.0)
+    bsdf.inputs["Roughness"].default_value = 0.3
+    sphere.data.materials.append(mat)
+    sc.render.engine = compat.normalise_engine(engine)
+    sc.render.resolution_x, sc.render.resolution_y = 48, 36
+    sc.render.resolution_percentage = 100
+    sc.render.filter_size = 0.01
+    sc.cycles.filter_width = 0.01
+    sc.cycles.samples = 4
+    sc.cycles.use_denoising = False
+    compat.set_eevee_samples(sc, 4)
+    world = bpy.data.worlds.new("World")
+    sc.world = world
+    compat.ensure_node_tree(world).nodes["Background"].inputs["Color"].default_value = (0.2, 0.25, 0.3, 1)
+    exr_output(sc)
+    return sc
+
+
+def read_rgb(sc, tree, out, colour_socket):
+    sep = tree.nodes.new('CompositorNodeSeparateColor')
+    tree.links.new(colour_socket, sep.inputs[0])
+    planes = render_channels(sc, tree, out.inputs[0], [sep.outputs[i] for i in range(3)])
+    tree.nodes.remove(sep)
+    return np.dstack(planes)
+
+
+def rl_socket(rl, name):
+    for flag, name5, name4 in setup.LIGHT_PASSES:
+        if name5 == name:
+            s = rl.outputs.get(name5 if compat.IS_5 else name4)
+            return s if s is not None and s.enabled else None
+    return rl.outputs.get(name)

@@ -78,6 +78,8 @@ class EXPRESSIVE_PT_compositing(_RenderPanel, bpy.types.Panel):
                          "deferred_diffuse_invariance", "deferred_specular_strength",
                          "deferred_specular_invariance"):
                 box.prop(st, name)
+        elif st.deferred_style == 'XTOON':
+            box.prop(st, "deferred_curvature_scale")
         elif st.deferred_style == 'MEAN_CURVATURE_CARTOON':
             for name in ("deferred_curvature_scale", "deferred_contrast", "deferred_levels",
                          "deferred_sharpness"):

@@ -309,6 +309,8 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
         items=[('NONE', "None", "No deferred style: materials as they are"),
                ('RADIANCE_SCALING', "Radiance Scaling",
                 "Each lobe's light (diffuse, glossy) scaled by curvature (thesis eq. 5.6)"),
+               ('XTOON', "X-Toon", "Toon tones from the scene's diffuse lighting and the relief map "
+                "(thesis fig. 5.5; Blender 5.x)"),
                ('MEAN_CURVATURE_CARTOON', "Mean Curvature Cartoon",
                 "The rendered colour brightened or darkened by mean curvature, in colour bands "
                 "(thesis eq. 5.1, fig. 5.7)")],

@@ -34,9 +34,10 @@ from . import groups
 
 NODE_KEY = "expressive_compositor"
 DEFERRED_GROUPS = {'RADIANCE_SCALING': "Expressive Radiance Scaling (Deferred)",
-                   'MEAN_CURVATURE_CARTOON': "Expressive Mean Curvature Cartoon (Deferred)"}
+                   'MEAN_CURVATURE_CARTOON': "Expressive Mean Curvature Cartoon (Deferred)",
+                   'XTOON': "Expressive X-Toon (Deferred)"}
 #: The styles that read the light passes (the others read only Combined).
-PASS_STYLES = ('RADIANCE_SCALING',)
+PASS_STYLES = ('RADIANCE_SCALING', 'XTOON')
 #: Light passes of the deferred styles: (view layer flag, group input, Render Layers
 #: output on 5.x, on 4.5). Engines without a pass (EEVEE: the Indirect ones) leave it at 0.
 LIGHT_PASSES = (
@@ -101,6 +102,9 @@ def check(scene, passes=True):
                                      "them" if len(missing) > 1 else "it",
                                      "them" if len(missing) > 1 else "it")))
     st = scene.expressive
+    if st.deferred_style == 'XTOON' and not compat.IS_5:
+        out.append(('WARNING', "Blender %s: the deferred X-Toon needs Blender 5.x (4.5's Map UV has "
+                               "no bilinear read); use the X-Toon material" % bpy.app.version_string))
     if passes and is_set_up(scene) and st.deferred_style in PASS_STYLES:
         vl = render_layer(scene)
         off = [name for flag, name, _ in LIGHT_PASSES if flag in REQUIRED_LIGHT_PASSES
@@ -402,6 +406,14 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
         if node is not None:
             tree.nodes.remove(node)
         return source
+    if name.endswith("(Deferred)") and st.deferred_style == 'XTOON':
+        if not compat.IS_5:
+            if node is not None:
+                tree.nodes.remove(node)
+            return source          # 4.5's Map UV has no bilinear read: reported by check()
+        from ..shading import relief_maps
+        relief_maps.relief_map_image()
+        relief_maps.xtoon_image()
     if node is None or node.node_tree is None or node.node_tree.get(node_builder.NAME_KEY) != name:
         if node is None:
             node = tree.nodes.new('CompositorNodeGroup')
@@ -421,7 +433,7 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
         else:
             for link in list(node.inputs[name5].links):
                 tree.links.remove(link)
-    for name in ("Mean", "k1", "k2", "Direction 1"):
+    for name in ("Mean", "k1", "k2", "Direction 1", "Valid"):
         if node.inputs.get(name) is not None:
             _link(tree, dnode.outputs[name], node.inputs[name])
     _set_inputs(node, {"Curvature Scale": float(st.deferred_curvature_scale),
