@@ -84,7 +84,7 @@ def configure(scene, iterations, layers):
         # what no output reads: mix the image with itself by a factor of 0 x k1, so that the
         # whole descriptor runs in every row.
         tree, d = res["tree"], res["descriptor"]
-        out = next(n for n in tree.nodes if n.bl_idname in ('NodeGroupOutput', 'CompositorNodeComposite'))
+        out = compat.compositor_output(tree)
         src = out.inputs[0].links[0].from_socket
         zero = tree.nodes.new('ShaderNodeMath')
         zero.operation = 'MULTIPLY'

@@ -168,6 +168,5 @@ def read_rgb(sc, tree, out, colour_socket):
 def rl_socket(rl, name):
     for flag, name5, name4 in setup.LIGHT_PASSES:
         if name5 == name:
-            s = rl.outputs.get(name5 if compat.IS_5 else name4)
-            return s if s is not None and s.enabled else None
+            return compat.render_pass(rl, name5, name4)
     return rl.outputs.get(name)

@@ -168,9 +168,32 @@ def ensure_compositor_tree(scene):
         else:
             scene.use_nodes = True
             tree = scene.node_tree
-    kind = 'NodeGroupOutput' if IS_5 else 'CompositorNodeComposite'
-    out = next((n for n in tree.nodes if n.bl_idname == kind), None)
-    return tree, out, created
+    return tree, compositor_output(tree), created
+
+
+#: The node a compositor tree renders into (5.x: the group's output; 4.5: Composite).
+COMPOSITOR_OUTPUT = 'NodeGroupOutput' if IS_5 else 'CompositorNodeComposite'
+
+
+def compositor_output(tree):
+    """The compositor tree's output node, or None."""
+    return next((n for n in tree.nodes if n.bl_idname == COMPOSITOR_OUTPUT), None)
+
+
+def add_compositor_output(tree):
+    """A new output node for a compositor tree that has none (5.x: with an Image
+    output socket on the group's interface when it has no output yet)."""
+    if IS_5 and not any(i.in_out == 'OUTPUT' for i in tree.interface.items_tree
+                        if getattr(i, "item_type", 'SOCKET') == 'SOCKET'):
+        tree.interface.new_socket("Image", in_out='OUTPUT', socket_type='NodeSocketColor')
+    return tree.nodes.new(COMPOSITOR_OUTPUT)
+
+
+def render_pass(render_layers, name_5x, name_45):
+    """A Render Layers node's output for a pass (5.x names its light passes
+    "Diffuse Direct", 4.5 "DiffDir"), or None when the pass is off."""
+    sock = render_layers.outputs.get(name_5x if IS_5 else name_45)
+    return sock if sock is not None and sock.enabled else None
 
 
 def sequencer_strips(scene):

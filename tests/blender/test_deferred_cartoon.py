@@ -55,7 +55,7 @@ def _two_lamps(colour_left, left_angle=-0.8):
     sc.expressive.iterations = 2
     res = setup.setup(sc)
     tree = res["tree"]
-    out = next(n for n in tree.nodes if n.bl_idname in ('NodeGroupOutput', 'CompositorNodeComposite'))
+    out = compat.compositor_output(tree)
     sep = tree.nodes.new('CompositorNodeSeparateColor')
     tree.links.new(res["deferred"].outputs["Styled"], sep.inputs[0])
     return np.dstack(ce.render_channels(sc, tree, out.inputs[0], [sep.outputs[i] for i in range(3)]))

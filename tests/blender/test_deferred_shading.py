@@ -51,7 +51,7 @@ def test_strength_zero_gives_back_combined(engine):
     st.deferred_specular_strength = 0.0
     res = setup.setup(sc)
     tree = res["tree"]
-    out = next(n for n in tree.nodes if n.bl_idname in ('NodeGroupOutput', 'CompositorNodeComposite'))
+    out = compat.compositor_output(tree)
     rl = next(n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers')
     styled = _rgb(sc, tree, out, res["deferred"].outputs["Styled"])
     combined = _rgb(sc, tree, out, rl.outputs["Image"])
@@ -69,7 +69,7 @@ def test_scaled_lobes_match_numpy_on_the_same_passes(engine):
     st.deferred_curvature_scale = 30.0
     res = setup.setup(sc)
     tree, node = res["tree"], res["deferred"]
-    out = next(n for n in tree.nodes if n.bl_idname in ('NodeGroupOutput', 'CompositorNodeComposite'))
+    out = compat.compositor_output(tree)
     rl = next(n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers')
     # Measured on 5.2: the first render that reads a light pass just turned on can return it
     # about 300x too bright in the written EXR (later renders of the same scene are right):

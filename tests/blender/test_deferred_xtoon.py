@@ -36,7 +36,7 @@ def test_xtoon_matches_numpy_on_the_same_render():
     sc.expressive.deferred_curvature_scale = 25.0
     res = setup.setup(sc)
     tree, node, dnode = res["tree"], res["deferred"], res["descriptor"]
-    out = next(n for n in tree.nodes if n.bl_idname in ('NodeGroupOutput', 'CompositorNodeComposite'))
+    out = compat.compositor_output(tree)
     rl = next(n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers')
     ce.read_rgb(sc, tree, out, ce.rl_socket(rl, "Diffuse Direct"))      # the first read of a new pass: see test_deferred_shading
     dd = ce.read_rgb(sc, tree, out, ce.rl_socket(rl, "Diffuse Direct"))

@@ -268,18 +268,9 @@ def _render_layers(tree, scene, out):
 
 
 def _output(tree):
-    if compat.IS_5:
-        out = next((n for n in tree.nodes if n.bl_idname == 'NodeGroupOutput'), None)
-        if out is None:
-            if not any(i.in_out == 'OUTPUT' for i in tree.interface.items_tree
-                       if getattr(i, "item_type", 'SOCKET') == 'SOCKET'):
-                tree.interface.new_socket("Image", in_out='OUTPUT', socket_type='NodeSocketColor')
-            out = tree.nodes.new('NodeGroupOutput')
-            out[NODE_KEY] = "output"
-        return out
-    out = next((n for n in tree.nodes if n.bl_idname == 'CompositorNodeComposite'), None)
+    out = compat.compositor_output(tree)
     if out is None:
-        out = tree.nodes.new('CompositorNodeComposite')
+        out = compat.add_compositor_output(tree)
         out[NODE_KEY] = "output"
     return out
 
@@ -427,8 +418,8 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
     for _, name5, name4 in LIGHT_PASSES:
         if node.inputs.get(name5) is None:
             continue
-        sock = rl.outputs.get(name5 if compat.IS_5 else name4)
-        if sock is not None and sock.enabled:
+        sock = compat.render_pass(rl, name5, name4)
+        if sock is not None:
             _link(tree, sock, node.inputs[name5])
         else:
             for link in list(node.inputs[name5].links):
@@ -534,8 +525,7 @@ def remove(scene):
     if tree is not None:
         lines = sorted(_ours(tree, "lines"), key=lambda n: n.get("expressive_layer", 0))
         head = next(iter(_ours(tree, "deferred")), None) or (lines[0] if lines else None)
-        out = next((n for n in tree.nodes if n.bl_idname in ('NodeGroupOutput', 'CompositorNodeComposite')),
-                   None)
+        out = compat.compositor_output(tree)
         if head is not None and head.inputs["Image"].links and out is not None:
             src = head.inputs["Image"].links[0].from_socket
             tree.links.new(src, out.inputs[0])
