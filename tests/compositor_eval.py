@@ -157,6 +157,32 @@ def lit_glossy_sphere(engine):
     return sc
 
 
+def two_lamps_sphere(colour_left, left_angle=-0.8, style='MEAN_CURVATURE_CARTOON', **settings):
+    """An orthographic sphere lit by two suns, ``colour_left`` from the left (tilted
+    by ``left_angle``) and blue from the right, 48x36 in Cycles, set up with the
+    deferred ``style`` (``settings``: more ``scene.expressive`` values).
+    Returns ``(scene, setup result)``."""
+    sc = reset()
+    add_camera(sc, 'ORTHO')
+    add_sphere(sc)
+    for name, colour, angle in (("Left", colour_left, left_angle), ("Right", (0.1, 0.2, 1.0), 0.8)):
+        lamp = bpy.data.objects.new(name, bpy.data.lights.new(name, 'SUN'))
+        lamp.data.color = colour
+        lamp.data.energy = 3.0
+        lamp.rotation_euler = (0.0, angle, 0.0)
+        sc.collection.objects.link(lamp)
+    sc.render.engine = 'CYCLES'
+    sc.cycles.samples = 4
+    sc.cycles.use_denoising = False
+    sc.render.resolution_x, sc.render.resolution_y = 48, 36
+    exr_output(sc)
+    sc.expressive.deferred_style = style
+    sc.expressive.iterations = 2
+    for k, v in settings.items():
+        setattr(sc.expressive, k, v)
+    return sc, setup.setup(sc)
+
+
 def read_rgb(sc, tree, out, colour_socket):
     sep = tree.nodes.new('CompositorNodeSeparateColor')
     tree.links.new(colour_socket, sep.inputs[0])

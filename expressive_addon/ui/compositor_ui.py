@@ -73,17 +73,8 @@ class EXPRESSIVE_PT_compositing(_RenderPanel, bpy.types.Panel):
         box = layout.column()
         box.use_property_split = True
         box.prop(st, "deferred_style")
-        if st.deferred_style == 'RADIANCE_SCALING':
-            for name in ("deferred_curvature_scale", "deferred_anisotropy", "deferred_diffuse_strength",
-                         "deferred_diffuse_invariance", "deferred_specular_strength",
-                         "deferred_specular_invariance"):
-                box.prop(st, name)
-        elif st.deferred_style == 'XTOON':
-            box.prop(st, "deferred_curvature_scale")
-        elif st.deferred_style == 'MEAN_CURVATURE_CARTOON':
-            for name in ("deferred_curvature_scale", "deferred_contrast", "deferred_levels",
-                         "deferred_sharpness"):
-                box.prop(st, name)
+        for name in setup.DEFERRED_SETTINGS.get(st.deferred_style, ()):
+            box.prop(st, name)
         row = layout.row(align=True)
         row.operator(EXPRESSIVE_OT_setup_compositing.bl_idname,
                      text="Update Expressive Compositing" if on else None, icon='NODE_COMPOSITING')

@@ -313,7 +313,11 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
                 "(thesis fig. 5.5; Blender 5.x)"),
                ('MEAN_CURVATURE_CARTOON', "Mean Curvature Cartoon",
                 "The rendered colour brightened or darkened by mean curvature, in colour bands "
-                "(thesis eq. 5.1, fig. 5.7)")],
+                "(thesis eq. 5.1, fig. 5.7)"),
+               ('MINIMAL', "Minimal", "Two tones from the scene's diffuse lighting, inverted on the "
+                "shapes the relief map selects (thesis fig. 5.6; Blender 5.x)"),
+               ('RELIEF_MAP', "Relief Map", "Each pixel's relief value from the relief map, as two "
+                "colours: the relief map itself, or Pencil (thesis figs. 5.3, 5.4; Blender 5.x)")],
         default='NONE')
     deferred_curvature_scale: FloatProperty(
         name="Curvature Scale", description="kappa = tanh(scale x curvature): pixels per "
@@ -328,6 +332,24 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
     deferred_sharpness: FloatProperty(
         name="Sharpness", description="Mean Curvature Cartoon: how hard the steps between bands "
         "are (Winnemoeller phi)", default=20.0, min=0.0, max=1000.0)
+    deferred_threshold: FloatProperty(
+        name="Threshold", description="Minimal: light where (1 - r) l + r (1 - l) reaches this "
+        "(l: the scene's diffuse light, r: the relief value; 0.5 in the thesis)",
+        default=0.5, min=0.0, max=1.0, subtype='FACTOR')
+    deferred_light_colour: FloatVectorProperty(
+        name="Light Colour", description="Minimal: the colour of the lit tone",
+        subtype='COLOR', size=3, min=0.0, max=1.0, default=(1.0, 1.0, 1.0))
+    deferred_dark_colour: FloatVectorProperty(
+        name="Dark Colour", description="Minimal: the colour of the dark tone",
+        subtype='COLOR', size=3, min=0.0, max=1.0, default=(0.0, 0.0, 0.0))
+    deferred_base_colour: FloatVectorProperty(
+        name="Base Colour", description="Relief Map: the colour where the relief value is 0 "
+        "(black shows the relief map itself; white gives Pencil)",
+        subtype='COLOR', size=3, min=0.0, max=1.0, default=(0.0, 0.0, 0.0))
+    deferred_detail_colour: FloatVectorProperty(
+        name="Detail Colour", description="Relief Map: the colour where the relief value is 1, "
+        "on the shapes the relief map selects",
+        subtype='COLOR', size=3, min=0.0, max=1.0, default=(1.0, 1.0, 1.0))
     deferred_anisotropy: FloatProperty(
         name="Anisotropy", description="Thesis lambda: 0 isotropic, 1 follows k1 along the "
         "light, -1 k2 (the light direction is the camera's view axis unless set on the node)",

@@ -5,15 +5,12 @@ lamps of different colours: the styled frame follows each lamp's colour and
 direction, which a style driven by one light-direction input could not.
 """
 
-import math
-
 import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
 
 import compositor_eval as ce  # noqa: E402
-from bpy_scenes import add_camera, add_sphere, reset  # noqa: E402
 from expressive_addon.blender import compat  # noqa: E402
 from expressive_addon.blender.compositor import setup  # noqa: E402
 from expressive_addon.core import toon  # noqa: E402
@@ -37,28 +34,9 @@ def test_cartoon_matches_numpy():
 
 
 def _two_lamps(colour_left, left_angle=-0.8):
-    sc = reset()
-    add_camera(sc, 'ORTHO')
-    add_sphere(sc)
-    for name, colour, angle in (("Left", colour_left, left_angle), ("Right", (0.1, 0.2, 1.0), 0.8)):
-        lamp = bpy.data.objects.new(name, bpy.data.lights.new(name, 'SUN'))
-        lamp.data.color = colour
-        lamp.data.energy = 3.0
-        lamp.rotation_euler = (0.0, angle, 0.0)
-        sc.collection.objects.link(lamp)
-    sc.render.engine = 'CYCLES'
-    sc.cycles.samples = 4
-    sc.cycles.use_denoising = False
-    sc.render.resolution_x, sc.render.resolution_y = 48, 36
-    ce.exr_output(sc)
-    sc.expressive.deferred_style = 'MEAN_CURVATURE_CARTOON'
-    sc.expressive.iterations = 2
-    res = setup.setup(sc)
+    sc, res = ce.two_lamps_sphere(colour_left, left_angle)
     tree = res["tree"]
-    out = compat.compositor_output(tree)
-    sep = tree.nodes.new('CompositorNodeSeparateColor')
-    tree.links.new(res["deferred"].outputs["Styled"], sep.inputs[0])
-    return np.dstack(ce.render_channels(sc, tree, out.inputs[0], [sep.outputs[i] for i in range(3)]))
+    return ce.read_rgb(sc, tree, compat.compositor_output(tree), res["deferred"].outputs["Styled"])
 
 
 def test_two_lamps_of_different_colours_drive_the_cartoon():

@@ -107,3 +107,28 @@ def test_style_off_takes_the_node_out():
     res = setup.sync(sc)
     assert res["deferred"] is None
     assert not [n for n in res["tree"].nodes if n.get(setup.NODE_KEY) == "deferred"]
+
+
+@pytest.mark.parametrize("style", sorted(setup.DEFERRED_GROUPS))
+def test_every_style_is_set_up_with_its_settings_or_reported(style):
+    sc = _scene("CYCLES")
+    st = sc.expressive
+    st.deferred_style = style
+    st.deferred_curvature_scale = 17.0
+    st.deferred_light_colour = (0.3, 0.6, 0.9)
+    res = setup.setup(sc)
+    node = res["deferred"]
+    if not setup.deferred_supported(style):            # 4.5 and a Map UV style: the material, reported
+        assert node is None
+        assert any(setup.deferred_label(style) in m and "5.x" in m for _l, m in setup.check(sc))
+        return
+    assert node.node_tree.name.startswith(setup.DEFERRED_GROUPS[style])
+    for prop in setup.DEFERRED_SETTINGS[style]:         # every panel setting reaches an input
+        assert node.inputs.get(setup.DEFERRED_INPUTS[prop]) is not None, prop
+    assert node.inputs["Curvature Scale"].default_value == pytest.approx(17.0)
+    if style == 'MINIMAL':
+        assert tuple(node.inputs["Light Colour"].default_value) == pytest.approx((0.3, 0.6, 0.9, 1.0))
+    links = {l.to_socket.name for l in res["tree"].links if l.to_node == node}
+    assert {"Image", "Combined"} <= links
+    if style in setup.PASS_STYLES:
+        assert "Diffuse Direct" in links and setup.render_layer(sc).use_pass_diffuse_direct

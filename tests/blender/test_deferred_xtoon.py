@@ -16,11 +16,17 @@ bpy = pytest.importorskip("bpy")
 import compositor_eval as ce  # noqa: E402
 from expressive_addon.blender import compat  # noqa: E402
 from expressive_addon.blender.compositor import setup  # noqa: E402
+from expressive_addon.blender.nodes import node_builder  # noqa: E402
 from expressive_addon.core import scaling, toon  # noqa: E402
 
 
 pytestmark = [pytest.mark.usefixtures("registered"),
               pytest.mark.skipif(not compat.IS_5, reason="bilinear Map UV: Blender 5.x")]
+
+
+def relief_node():
+    """The image node the deferred styles read the relief map with."""
+    return node_builder.find_group("Expressive Relief Value (Compositor)").nodes["relief"]
 
 
 def _image_array(img):
@@ -47,7 +53,7 @@ def test_xtoon_matches_numpy_on_the_same_render():
     k1, k2, valid = ce.render_channels(sc, tree, out.inputs[0],
                                        [dnode.outputs["k1"], dnode.outputs["k2"], dnode.outputs["Valid"]])
     styled = ce.read_rgb(sc, tree, out, node.outputs["Styled"])
-    relief = _image_array(node.node_tree.nodes["relief"].image)[..., 0]
+    relief = _image_array(relief_node().image)[..., 0]
     tex = _image_array(node.node_tree.nodes["toon"].image)
     nl = scaling.lobe_delta(dd + di)
     r = toon.relief_map_lookup(relief, k1, k2, 25.0)

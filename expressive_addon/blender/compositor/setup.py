@@ -35,9 +35,23 @@ from . import groups
 NODE_KEY = "expressive_compositor"
 DEFERRED_GROUPS = {'RADIANCE_SCALING': "Expressive Radiance Scaling (Deferred)",
                    'MEAN_CURVATURE_CARTOON': "Expressive Mean Curvature Cartoon (Deferred)",
-                   'XTOON': "Expressive X-Toon (Deferred)"}
+                   'XTOON': "Expressive X-Toon (Deferred)",
+                   'MINIMAL': "Expressive Minimal (Deferred)",
+                   'RELIEF_MAP': "Expressive Relief Map (Deferred)"}
 #: The styles that read the light passes (the others read only Combined).
-PASS_STYLES = ('RADIANCE_SCALING', 'XTOON')
+PASS_STYLES = ('RADIANCE_SCALING', 'XTOON', 'MINIMAL')
+#: The styles that read images with Map UV: Blender 5.x only (4.5's Map UV has no bilinear read).
+MAP_UV_STYLES = ('XTOON', 'MINIMAL', 'RELIEF_MAP')
+
+
+def deferred_supported(style):
+    """Whether the deferred form of ``style`` (a ``deferred_style`` key) runs on this Blender."""
+    return style in DEFERRED_GROUPS and (compat.IS_5 or style not in MAP_UV_STYLES)
+
+
+def deferred_label(style):
+    """The style's name as the panel and the reports say it ("X-Toon")."""
+    return DEFERRED_GROUPS[style][len("Expressive "):-len(" (Deferred)")]
 #: Light passes of the deferred styles: (view layer flag, group input, Render Layers
 #: output on 5.x, on 4.5). Engines without a pass (EEVEE: the Indirect ones) leave it at 0.
 LIGHT_PASSES = (
@@ -56,6 +70,28 @@ LIGHT_PASSES = (
 #: The passes a deferred style cannot work without (the others add up to Combined).
 REQUIRED_LIGHT_PASSES = ("use_pass_diffuse_direct", "use_pass_diffuse_color",
                          "use_pass_glossy_direct", "use_pass_glossy_color")
+#: The scene settings of each deferred style, in the panel's order, and the group
+#: input each one sets (colours get an alpha of 1).
+DEFERRED_SETTINGS = {
+    'RADIANCE_SCALING': ("deferred_curvature_scale", "deferred_anisotropy",
+                         "deferred_diffuse_strength", "deferred_diffuse_invariance",
+                         "deferred_specular_strength", "deferred_specular_invariance"),
+    'XTOON': ("deferred_curvature_scale",),
+    'MEAN_CURVATURE_CARTOON': ("deferred_curvature_scale", "deferred_contrast", "deferred_levels",
+                               "deferred_sharpness"),
+    'MINIMAL': ("deferred_curvature_scale", "deferred_threshold", "deferred_light_colour",
+                "deferred_dark_colour"),
+    'RELIEF_MAP': ("deferred_curvature_scale", "deferred_base_colour", "deferred_detail_colour"),
+}
+DEFERRED_INPUTS = {
+    "deferred_curvature_scale": "Curvature Scale", "deferred_anisotropy": "Anisotropy",
+    "deferred_diffuse_strength": "Diffuse Strength", "deferred_diffuse_invariance": "Diffuse Invariance",
+    "deferred_specular_strength": "Specular Strength",
+    "deferred_specular_invariance": "Specular Invariance", "deferred_contrast": "Contrast",
+    "deferred_levels": "Levels", "deferred_sharpness": "Sharpness", "deferred_threshold": "Threshold",
+    "deferred_light_colour": "Light Colour", "deferred_dark_colour": "Dark Colour",
+    "deferred_base_colour": "Base Colour", "deferred_detail_colour": "Detail Colour",
+}
 SCENE_KEY = "expressive_compositing"
 FRAME_LABEL = "Expressive"
 
@@ -102,9 +138,11 @@ def check(scene, passes=True):
                                      "them" if len(missing) > 1 else "it",
                                      "them" if len(missing) > 1 else "it")))
     st = scene.expressive
-    if st.deferred_style == 'XTOON' and not compat.IS_5:
-        out.append(('WARNING', "Blender %s: the deferred X-Toon needs Blender 5.x (4.5's Map UV has "
-                               "no bilinear read); use the X-Toon material" % bpy.app.version_string))
+    if st.deferred_style in MAP_UV_STYLES and not deferred_supported(st.deferred_style):
+        label = deferred_label(st.deferred_style)
+        out.append(('WARNING', "Blender %s: the deferred %s needs Blender 5.x (4.5's Map UV has "
+                               "no bilinear read); use the %s material" % (
+                                   bpy.app.version_string, label, label)))
     if passes and is_set_up(scene) and st.deferred_style in PASS_STYLES:
         vl = render_layer(scene)
         off = [name for flag, name, _ in LIGHT_PASSES if flag in REQUIRED_LIGHT_PASSES
@@ -113,7 +151,7 @@ def check(scene, passes=True):
             out.append(('ERROR', "The deferred %s reads the %s pass%s of view layer %r, which %s "
                                  "off: run Set Up Expressive Compositing again, or enable %s in "
                                  "View Layer Properties > Passes > Light" % (
-                                     st.deferred_style.replace("_", " ").title(), ", ".join(off),
+                                     deferred_label(st.deferred_style), ", ".join(off),
                                      "es" if len(off) > 1 else "", vl.name,
                                      "are" if len(off) > 1 else "is", "them" if len(off) > 1 else "it")))
         if compat.normalise_engine(scene.render.engine) == 'CYCLES' and scene.cycles.use_denoising:
@@ -397,11 +435,11 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
         if node is not None:
             tree.nodes.remove(node)
         return source
-    if name.endswith("(Deferred)") and st.deferred_style == 'XTOON':
-        if not compat.IS_5:
-            if node is not None:
-                tree.nodes.remove(node)
-            return source          # 4.5's Map UV has no bilinear read: reported by check()
+    if not deferred_supported(st.deferred_style):
+        if node is not None:
+            tree.nodes.remove(node)
+        return source              # 4.5's Map UV has no bilinear read: reported by check()
+    if st.deferred_style in MAP_UV_STYLES:
         from ..shading import relief_maps
         relief_maps.relief_map_image()
         relief_maps.xtoon_image()
@@ -411,7 +449,9 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
             node[NODE_KEY] = "deferred"
             node.parent = frame
         node.node_tree = node_builder.ensure_group(name)
-    node.label = "Expressive %s (Deferred)" % st.deferred_style.replace("_", " ").title()
+    if st.deferred_style in MAP_UV_STYLES:
+        relief_maps.sync_deferred_images()     # the map the material styles read
+    node.label = name
     node.location = (out.location.x - 260 * (len(_ours(tree, "lines")) + 1) - 40, out.location.y - 250)
     _link(tree, source, node.inputs["Image"])
     _link(tree, rl.outputs["Image"], node.inputs["Combined"])
@@ -427,15 +467,18 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
     for name in ("Mean", "k1", "k2", "Direction 1", "Valid"):
         if node.inputs.get(name) is not None:
             _link(tree, dnode.outputs[name], node.inputs[name])
-    _set_inputs(node, {"Curvature Scale": float(st.deferred_curvature_scale),
-                       "Anisotropy": float(st.deferred_anisotropy),
-                       "Diffuse Strength": float(st.deferred_diffuse_strength),
-                       "Diffuse Invariance": float(st.deferred_diffuse_invariance),
-                       "Specular Strength": float(st.deferred_specular_strength),
-                       "Specular Invariance": float(st.deferred_specular_invariance),
-                       "Contrast": float(st.deferred_contrast), "Levels": float(st.deferred_levels),
-                       "Sharpness": float(st.deferred_sharpness)})
+    _set_inputs(node, deferred_values(st))
     return node.outputs["Image"]
+
+
+def deferred_values(st):
+    """``{group input: value}`` of the scene settings ``st`` (``scene.expressive``)
+    for its deferred style (:data:`DEFERRED_SETTINGS`)."""
+    out = {}
+    for prop in DEFERRED_SETTINGS.get(st.deferred_style, ()):
+        v = getattr(st, prop)
+        out[DEFERRED_INPUTS[prop]] = list(v) + [1.0] if hasattr(v, "__len__") else float(v)
+    return out
 
 
 IMPORTANCE_GROUP = "Expressive Importance From Depth (Compositor)"

@@ -33,6 +33,10 @@ MODIFIED_KEY = "expressive_user_modified"
 #: goes through mipmaps) and needs its size in the node ``SIZE_NODE``.
 TEXTURE_GROUPS = ("Expressive Relief Map", "Expressive X-Toon")
 TEXTURE_NODES = ("tex_00", "tex_10", "tex_01", "tex_11")
+#: The compositor group and image node that read the same map as each material
+#: texture group (the deferred styles): one choice of image serves both forms.
+DEFERRED_TEXTURES = {"Expressive Relief Map": ("Expressive Relief Value (Compositor)", "relief"),
+                     "Expressive X-Toon": ("Expressive X-Toon (Deferred)", "toon")}
 SIZE_NODE = "size"
 
 DEFAULT_RELIEF = "all_but_flat_and_saddle"
@@ -133,7 +137,26 @@ def use_image(group_name, image):
         node.image = image
         node[node_builder.IMAGE_KEY] = image.name
     sync_texture_sizes()
+    sync_deferred_images()
     return tree
+
+
+def sync_deferred_images():
+    """Give the deferred styles' image nodes (:data:`DEFERRED_TEXTURES`) the image
+    their material group reads, where both groups exist. Returns the nodes changed."""
+    changed = []
+    for group_name, (comp_name, node_name) in DEFERRED_TEXTURES.items():
+        src = node_builder.find_group(group_name)
+        img = src.nodes[TEXTURE_NODES[0]].image if src is not None else None
+        if img is None:
+            continue
+        for tree in bpy.data.node_groups:
+            node = tree.nodes.get(node_name) if tree.get(node_builder.NAME_KEY) == comp_name else None
+            if node is not None and node.image != img:
+                node.image = img
+                node[node_builder.IMAGE_KEY] = img.name
+                changed.append(node)
+    return changed
 
 
 def mark_modified(img):
