@@ -157,6 +157,44 @@ def lit_glossy_sphere(engine):
     return sc
 
 
+#: Sphere centres (column, row) of :func:`mirror_glass_row` at 64x32, 10 px per unit.
+MIRROR_GLASS_CENTRES = {"diffuse": (12, 16), "mirror": (32, 16), "glass": (52, 16)}
+
+
+def mirror_glass_row(engine):
+    """A diffuse orange sphere, a mirror and a glass sphere in a row over a lit
+    ground plane, a sun and a grey-blue world, orthographic, 64x32 (10 px per unit;
+    :data:`MIRROR_GLASS_CENTRES`), passes that multiply back exactly in Cycles."""
+    sc = reset()
+    add_camera(sc, 'ORTHO', ortho_scale=6.4)
+    looks = {"diffuse": {"Base Color": (0.8, 0.35, 0.1, 1.0), "Roughness": 0.6},
+             "mirror": {"Base Color": (0.95, 0.95, 0.95, 1.0), "Metallic": 1.0, "Roughness": 0.02},
+             "glass": {"Base Color": (1.0, 1.0, 1.0, 1.0), "Roughness": 0.0, "IOR": 1.45,
+                       "Transmission Weight": 1.0}}
+    for name, (col, _row) in MIRROR_GLASS_CENTRES.items():
+        obj = add_sphere(sc, radius=0.9, location=((col - 32) / 10.0, 0.0, 0.0), name=name)
+        mat = bpy.data.materials.new(name)
+        bsdf = compat.ensure_node_tree(mat).nodes.get("Principled BSDF")
+        for k, v in looks[name].items():
+            bsdf.inputs[k].default_value = v
+        obj.data.materials.append(mat)
+    bpy.ops.mesh.primitive_plane_add(size=40.0, location=(0.0, 0.0, -1.5))
+    add_light(sc)
+    sc.render.engine = compat.normalise_engine(engine)
+    sc.render.resolution_x, sc.render.resolution_y = 64, 32
+    sc.render.resolution_percentage = 100
+    sc.render.filter_size = 0.01
+    sc.cycles.filter_width = 0.01
+    sc.cycles.samples = 8
+    sc.cycles.use_denoising = False
+    compat.set_eevee_samples(sc, 4)
+    world = bpy.data.worlds.new("World")
+    sc.world = world
+    compat.ensure_node_tree(world).nodes["Background"].inputs["Color"].default_value = (0.2, 0.25, 0.3, 1)
+    exr_output(sc)
+    return sc
+
+
 def two_lamps_sphere(colour_left, left_angle=-0.8, style='MEAN_CURVATURE_CARTOON', **settings):
     """An orthographic sphere lit by two suns, ``colour_left`` from the left (tilted
     by ``left_angle``) and blue from the right, 48x36 in Cycles, set up with the

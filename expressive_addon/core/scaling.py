@@ -242,7 +242,7 @@ def lobe_delta(light):
     return np.clip(Y / _F32(m), 0.0, 1.0).astype(_F32)
 
 
-def deferred(passes, kappa, *, diffuse=(0.5, 1.0), specular=(0.5, 1.0)):
+def deferred(passes, kappa, *, diffuse=(0.5, 1.0), specular=(0.5, 1.0), combined=None):
     """Radiance scaling of a rendered frame per lobe, from its light passes
     (thesis eq. 5.6, deferred): each lobe's reflected light is scaled by its
     own sigma(kappa, delta_lobe) and recombined like Blender's pass arithmetic::
@@ -259,6 +259,13 @@ def deferred(passes, kappa, *, diffuse=(0.5, 1.0), specular=(0.5, 1.0)):
     lobe (:func:`sigma`); gamma = 0 gives back the pass sum, which is the
     Combined pass in Cycles without denoising. Transmission, volume,
     emission and environment pass through unchanged. (H, W, 3) float32.
+
+    combined: the rendered frame (H, W, 3), or None. Given, the result is
+    ``combined + sum over lobes of light (sigma - 1) colour``, the form the
+    compositor group computes: the same where the passes add up to
+    Combined, and exactly Combined at gamma = 0 where they do not (a
+    denoised Combined, EEVEE's Indirect Only objects); the other passes are
+    then not read.
     """
     shape = None
     for v in passes.values():
@@ -271,11 +278,13 @@ def deferred(passes, kappa, *, diffuse=(0.5, 1.0), specular=(0.5, 1.0)):
         v = passes.get(name)
         return f32(v)[..., :3] if v is not None else np.full(shape + (3,), default, _F32)
 
-    out = np.zeros(shape + (3,), _F32)
+    out = np.zeros(shape + (3,), _F32) if combined is None else f32(combined)[..., :3].copy()
     for lobe, (alpha, gamma) in (("diffuse", diffuse), ("glossy", specular)):
         light = get(lobe + "_direct", 0.0) + get(lobe + "_indirect", 0.0)
         sg = sigma(kappa, lobe_delta(light), alpha, gamma)
-        out += light * sg[..., None] * get(lobe + "_color", 1.0)
+        out += light * (sg if combined is None else sg - 1)[..., None] * get(lobe + "_color", 1.0)
+    if combined is not None:
+        return out
     out += (get("transmission_direct", 0.0) + get("transmission_indirect", 0.0)) * get("transmission_color", 1.0)
     for name in ("volume_direct", "volume_indirect", "emission", "environment"):
         out += get(name, 0.0)

@@ -332,6 +332,10 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
     deferred_sharpness: FloatProperty(
         name="Sharpness", description="Mean Curvature Cartoon: how hard the steps between bands "
         "are (Winnemoeller phi)", default=20.0, min=0.0, max=1000.0)
+    deferred_reflections: FloatProperty(
+        name="Reflections", description="X-Toon: how much of the render's other light stays over "
+        "the tones (glossy reflections, mirrors, glass, emission): 1 as rendered, 0 the tones alone",
+        default=1.0, min=0.0, max=1.0, subtype='FACTOR')
     deferred_threshold: FloatProperty(
         name="Threshold", description="Minimal: light where (1 - r) l + r (1 - l) reaches this "
         "(l: the scene's diffuse light, r: the relief value; 0.5 in the thesis)",

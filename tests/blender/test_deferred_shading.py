@@ -8,8 +8,10 @@ deferred style puts the group before the output.
 - Strength 0 gives back Blender's Combined pass: to float rounding in
   Cycles (measured 2e-7 relative), within 2e-3 relative in EEVEE (its
   passes are stored at lower precision: measured 1e-3).
-- With strength, the group's recombination equals ``core.scaling.deferred``
-  on the passes and curvature mapping read back from the same render.
+- With strength, the group's result equals ``core.scaling.deferred`` (the
+  change of each lobe added to Combined) on the passes and curvature
+  mapping read back from the same render, and in Cycles, where the passes
+  add up, the pass-sum form on the sphere too.
 - Bad input: a light pass turned off after set-up is reported by name;
   Cycles denoising is reported (the passes are not denoised).
 """
@@ -28,8 +30,7 @@ pytestmark = pytest.mark.usefixtures("registered")
 
 PASSES = {"diffuse_direct": "Diffuse Direct", "diffuse_indirect": "Diffuse Indirect",
           "diffuse_color": "Diffuse Color", "glossy_direct": "Glossy Direct",
-          "glossy_indirect": "Glossy Indirect", "glossy_color": "Glossy Color",
-          "emission": "Emission", "environment": "Environment"}
+          "glossy_indirect": "Glossy Indirect", "glossy_color": "Glossy Color"}
 
 
 def _scene(engine):
@@ -82,8 +83,13 @@ def test_scaled_lobes_match_numpy_on_the_same_passes(engine):
             passes[key] = _rgb(sc, tree, out, s)
     kappa = ce.render_channels(sc, tree, out.inputs[0], [node.outputs["Kappa"]])[0]
     styled = _rgb(sc, tree, out, node.outputs["Styled"])
-    ref = scaling.deferred(passes, kappa, diffuse=(0.4, 3.0), specular=(0.6, 6.0))
-    plain = scaling.deferred(passes, kappa, diffuse=(0.4, 0.0), specular=(0.6, 0.0))
+    comb = _rgb(sc, tree, out, rl.outputs["Image"])
+    ref = scaling.deferred(passes, kappa, diffuse=(0.4, 3.0), specular=(0.6, 6.0), combined=comb)
+    plain = scaling.deferred(passes, kappa, diffuse=(0.4, 0.0), specular=(0.6, 0.0), combined=comb)
+    if engine == "CYCLES":             # the passes add up: the pass-sum form is the same on the sphere
+        valid = ce.render_channels(sc, tree, out.inputs[0], [res["descriptor"].outputs["Valid"]])[0] > 0.5
+        summed = scaling.deferred(passes, kappa, diffuse=(0.4, 3.0), specular=(0.6, 6.0))
+        assert np.abs(summed - ref)[valid].max() < 1e-4 * max(1.0, float(ref.max()))
     assert np.abs(kappa).max() > 0.3                       # the sphere is curved
     assert np.abs(ref - plain).max() > 0.05                # and the scaling shows
     assert np.abs(styled - ref).max() < 1e-4 * max(1.0, float(ref.max()))

@@ -57,7 +57,8 @@ def test_xtoon_matches_numpy_on_the_same_render():
     tex = _image_array(node.node_tree.nodes["toon"].image)
     nl = scaling.lobe_delta(dd + di)
     r = toon.relief_map_lookup(relief, k1, k2, 25.0)
-    ref = toon.xtoon(tex, nl, r)[..., :3] * dc
+    # the tones take the diffuse lobe's place; the glossy light stays over them (Reflections 1)
+    ref = toon.xtoon(tex, nl, r)[..., :3] * dc + (comb - (dd + di) * dc)
     ref = np.where(valid[..., None] > 0.5, ref, comb)
     inner = valid > 0.5
     assert inner.sum() > 200 and len(np.unique(np.round(ref[inner], 2), axis=0)) > 3   # several tones

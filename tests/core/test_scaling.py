@@ -5,6 +5,7 @@ forms."""
 import numpy as np
 import pytest
 
+from expressive_addon.core import scaling  # noqa: E402
 from expressive_addon.core.scaling import (
     curvature_mapping,
     curvature_mapping_iso,
@@ -218,3 +219,66 @@ def test_prefiltered_forms():
     np.testing.assert_allclose(prefiltered_specular(kap, irr, imax, 0.25, 3.0), out)
     np.testing.assert_array_equal(prefiltered(kap, irr, 0.0, 0.25, 3.0),
                                   sigma(kap, 0.0, 0.25, 3.0) * irr.astype(np.float32))
+
+
+# --------------------------------------------------------------------------
+# deferred form on render passes (issue 11)
+
+
+def _passes(seed=0, shape=(6, 7)):
+    rng = np.random.default_rng(seed)
+    names = ("diffuse_direct", "diffuse_indirect", "diffuse_color", "glossy_direct",
+             "glossy_indirect", "glossy_color", "transmission_direct", "transmission_indirect",
+             "transmission_color", "emission", "environment")
+    return {n: rng.uniform(0.0, 1.0, shape + (3,)).astype(np.float32) for n in names}
+
+
+def test_lobe_delta_is_luminance_over_the_frame_maximum():
+    light = np.zeros((2, 3, 3), np.float32)
+    light[0, 0] = (1.0, 0.0, 0.0)
+    light[1, 2] = (0.0, 1.0, 0.0)
+    d = scaling.lobe_delta(light)
+    assert d[1, 2] == pytest.approx(1.0)
+    assert d[0, 0] == pytest.approx(0.2126 / 0.7152, rel=1e-5)
+    assert not scaling.lobe_delta(np.zeros((2, 2, 3))).any()       # no light: 0, not NaN
+
+
+def test_deferred_at_strength_zero_is_the_pass_sum_and_combined():
+    p = _passes()
+    kappa = np.random.default_rng(1).uniform(-1, 1, (6, 7)).astype(np.float32)
+    out = scaling.deferred(p, kappa, diffuse=(0.3, 0.0), specular=(0.7, 0.0))
+    total = ((p["diffuse_direct"] + p["diffuse_indirect"]) * p["diffuse_color"]
+             + (p["glossy_direct"] + p["glossy_indirect"]) * p["glossy_color"]
+             + (p["transmission_direct"] + p["transmission_indirect"]) * p["transmission_color"]
+             + p["emission"] + p["environment"])
+    assert np.abs(out - total).max() < 1e-5
+    other = total * 0.9 + 0.05             # a Combined the passes do not add up to (denoised)
+    got = scaling.deferred(p, kappa, diffuse=(0.3, 0.0), specular=(0.7, 0.0), combined=other)
+    assert np.abs(got - other).max() < 1e-6
+
+
+def test_deferred_added_to_combined_is_the_pass_sum_where_they_agree():
+    p = _passes(2)
+    kappa = np.random.default_rng(3).uniform(-1, 1, (6, 7)).astype(np.float32)
+    summed = scaling.deferred(p, kappa, diffuse=(0.4, 3.0), specular=(0.6, 6.0))
+    combined = scaling.deferred(p, kappa, diffuse=(0.4, 0.0), specular=(0.6, 0.0))
+    added = scaling.deferred(p, kappa, diffuse=(0.4, 3.0), specular=(0.6, 6.0), combined=combined)
+    assert np.abs(summed - combined).max() > 0.1                      # the scaling shows
+    assert np.abs(added - summed).max() < 1e-5
+    # transmission, emission and the world pass through: changing them moves the frame 1:1
+    q = dict(p, transmission_direct=p["transmission_direct"] + 0.25, emission=p["emission"] * 2)
+    moved = scaling.deferred(q, kappa, diffuse=(0.4, 3.0), specular=(0.6, 6.0))
+    delta = 0.25 * p["transmission_color"] + p["emission"]
+    assert np.abs((moved - summed) - delta).max() < 1e-5
+
+
+def test_deferred_scales_each_lobe_by_its_own_delta():
+    p = _passes(4)
+    kappa = np.full((6, 7), 0.8, np.float32)                          # convex everywhere
+    only_diffuse = scaling.deferred(p, kappa, diffuse=(0.5, 4.0), specular=(0.5, 0.0))
+    light = p["diffuse_direct"] + p["diffuse_indirect"]
+    sg = scaling.sigma(kappa, scaling.lobe_delta(light), 0.5, 4.0)
+    plain = scaling.deferred(p, kappa, diffuse=(0.5, 0.0), specular=(0.5, 0.0))
+    assert np.abs((only_diffuse - plain) - light * (sg - 1)[..., None] * p["diffuse_color"]).max() < 1e-5
+    brightest = np.unravel_index(scaling.lobe_delta(light).argmax(), (6, 7))
+    assert sg[brightest] > 1.0                                         # convex: bright values brighten

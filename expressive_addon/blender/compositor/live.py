@@ -29,7 +29,7 @@ def signature(scene):
              st.deferred_diffuse_strength, st.deferred_diffuse_invariance,
              st.deferred_specular_strength, st.deferred_specular_invariance,
              st.deferred_contrast, st.deferred_levels, st.deferred_sharpness,
-             st.deferred_threshold, tuple(st.deferred_light_colour), tuple(st.deferred_dark_colour),
+             st.deferred_threshold, st.deferred_reflections, tuple(st.deferred_light_colour), tuple(st.deferred_dark_colour),
              tuple(st.deferred_base_colour), tuple(st.deferred_detail_colour)]
     for l in st.line_layers:
         parts.append(tuple(tuple(v) if hasattr(v, "__len__") and not isinstance(v, str) else v

@@ -10,9 +10,10 @@ user's finished image. No node of the user's is removed, moved or
 rewired; our nodes carry the custom property :data:`NODE_KEY` and sit in
 a frame labelled "Expressive", and a second set-up updates them in place.
 
-A deferred shading style (``scene.expressive.deferred_style``: radiance
-scaling on the render's light passes) sits before the lines, fed by the
-light passes that set-up turns on.
+A deferred shading style (``scene.expressive.deferred_style``, one of
+:data:`DEFERRED_GROUPS`: a style on the render's own light passes) sits
+before the lines, fed by the light passes that set-up turns on and by the
+descriptor; :data:`DEFERRED_SETTINGS` says which scene settings drive it.
 
 The line layers and the descriptor settings of the panel stay the only
 copy of the settings: :func:`sync` writes them into the nodes (and
@@ -54,6 +55,8 @@ def deferred_label(style):
     return DEFERRED_GROUPS[style][len("Expressive "):-len(" (Deferred)")]
 #: Light passes of the deferred styles: (view layer flag, group input, Render Layers
 #: output on 5.x, on 4.5). Engines without a pass (EEVEE: the Indirect ones) leave it at 0.
+#: The styles add their change of the diffuse and glossy lobes to Combined, so the other
+#: lobes (transmission, volume, emission, the world) stay as rendered without their passes.
 LIGHT_PASSES = (
     ("use_pass_diffuse_direct", "Diffuse Direct", "DiffDir"),
     ("use_pass_diffuse_indirect", "Diffuse Indirect", "DiffInd"),
@@ -61,11 +64,6 @@ LIGHT_PASSES = (
     ("use_pass_glossy_direct", "Glossy Direct", "GlossDir"),
     ("use_pass_glossy_indirect", "Glossy Indirect", "GlossInd"),
     ("use_pass_glossy_color", "Glossy Color", "GlossCol"),
-    ("use_pass_transmission_direct", "Transmission Direct", "TransDir"),
-    ("use_pass_transmission_indirect", "Transmission Indirect", "TransInd"),
-    ("use_pass_transmission_color", "Transmission Color", "TransCol"),
-    ("use_pass_emit", "Emission", "Emit"),
-    ("use_pass_environment", "Environment", "Env"),
 )
 #: The passes a deferred style cannot work without (the others add up to Combined).
 REQUIRED_LIGHT_PASSES = ("use_pass_diffuse_direct", "use_pass_diffuse_color",
@@ -76,7 +74,7 @@ DEFERRED_SETTINGS = {
     'RADIANCE_SCALING': ("deferred_curvature_scale", "deferred_anisotropy",
                          "deferred_diffuse_strength", "deferred_diffuse_invariance",
                          "deferred_specular_strength", "deferred_specular_invariance"),
-    'XTOON': ("deferred_curvature_scale",),
+    'XTOON': ("deferred_curvature_scale", "deferred_reflections"),
     'MEAN_CURVATURE_CARTOON': ("deferred_curvature_scale", "deferred_contrast", "deferred_levels",
                                "deferred_sharpness"),
     'MINIMAL': ("deferred_curvature_scale", "deferred_threshold", "deferred_light_colour",
@@ -91,6 +89,7 @@ DEFERRED_INPUTS = {
     "deferred_levels": "Levels", "deferred_sharpness": "Sharpness", "deferred_threshold": "Threshold",
     "deferred_light_colour": "Light Colour", "deferred_dark_colour": "Dark Colour",
     "deferred_base_colour": "Base Colour", "deferred_detail_colour": "Detail Colour",
+    "deferred_reflections": "Reflections",
 }
 SCENE_KEY = "expressive_compositing"
 FRAME_LABEL = "Expressive"
@@ -156,9 +155,10 @@ def check(scene, passes=True):
                                      "are" if len(off) > 1 else "is", "them" if len(off) > 1 else "it")))
         if compat.normalise_engine(scene.render.engine) == 'CYCLES' and scene.cycles.use_denoising:
             out.append(('WARNING', "Cycles denoises the Combined image but not the light passes: "
-                                   "the deferred style rebuilds the frame from the noisy passes, "
-                                   "so it shows the render's noise. Render more samples, or "
-                                   "denoise the passes with Denoise nodes"))
+                                   "the deferred style's change to the denoised frame comes from "
+                                   "the noisy passes, so noise shows where it changes the frame "
+                                   "most. Render more samples, or denoise the passes with "
+                                   "Denoise nodes"))
     if compat.normalise_engine(scene.render.engine) == 'CYCLES':
         out.append(('WARNING', "Cycles: the viewport compositor gets no render passes (Blender "
                                "shows them for EEVEE only), so the lines appear in final renders "
