@@ -178,10 +178,15 @@ changed: Restore Original Materials puts them back"""
         for msg in materials.style_problems(scene, self.style, self.object_space):
             self.report({'WARNING'}, msg)
         self.report({'INFO'}, "%s on %d material slot(s); originals kept" % (st["label"], len(made)))
-        if self.style.startswith("RADIANCE_SCALING") and not self.object_space:
-            self.report({'INFO'}, "For screen-space radiance scaling with the scene's own lights, "
-                                  "Expressive > Compositor > Deferred Style does it on the render's "
-                                  "light passes instead (no material change)")
+        from ..blender.pipeline import presets
+        key = "RADIANCE_SCALING" if self.style.startswith("RADIANCE_SCALING") else self.style
+        form = presets.deferred_form(key)
+        if form is not None and not self.object_space:
+            from ..blender.compositor import setup
+            self.report({'INFO'}, "For screen-space %s with the scene's own lights, live in the "
+                                  "EEVEE viewport: Expressive > Compositor > Deferred Style '%s' "
+                                  "does it on the render's light passes instead (no material "
+                                  "change)" % (st["label"], setup.deferred_label(form[0])))
         return {'FINISHED'}
 
 

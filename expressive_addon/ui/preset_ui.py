@@ -3,7 +3,7 @@
 import os
 
 import bpy
-from bpy.props import BoolProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, StringProperty
 
 from ..blender.pipeline import presets
 
@@ -32,6 +32,17 @@ class EXPRESSIVE_OT_preset_apply(bpy.types.Operator):
     apply_style: BoolProperty(name="Style Selected Meshes", default=True,
                               description="Also give the selected meshes the preset's shading "
                                           "style (their materials are copied, never changed)")
+    form: EnumProperty(
+        name="Style Form", default='AUTO',
+        description="Where the preset's shading style goes when it has a deferred (compositor) form",
+        items=[('AUTO', "Deferred if Compositing",
+                "The deferred form where the scene renders through Expressive Compositing, "
+                "else materials"),
+               ('DEFERRED', "Deferred (Compositor)",
+                "The scene's Deferred Style, on the render's own lights (sets up Expressive "
+                "Compositing if needed: it adds nodes and changes none of yours); materials "
+                "stay as they are"),
+               ('MATERIAL', "Materials", "Copies of the selected meshes' materials, as before")])
 
     def execute(self, context):
         try:
@@ -40,9 +51,18 @@ class EXPRESSIVE_OT_preset_apply(bpy.types.Operator):
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
         objects = [o for o in context.selected_objects if o.type == 'MESH'] if self.apply_style else []
-        made = presets.apply(context.scene, preset, objects)
+        deferred = self.apply_style and presets.uses_deferred(context.scene, preset, self.form)
+        try:
+            made = presets.apply(context.scene, preset, objects,
+                                 form=self.form if self.apply_style else 'MATERIAL')
+        except ValueError as exc:          # SetupError: the scene cannot be set up
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
         msg = "Preset %r: %d line layer(s)" % (preset.name, len(preset.lines))
-        if preset.style and self.apply_style:
+        if deferred:
+            msg += ", deferred %s in the compositor (materials unchanged)" % (
+                presets.compositing.deferred_label(context.scene.expressive.deferred_style))
+        elif preset.style and self.apply_style:
             msg += ", style on %d material slot(s)%s" % (
                 len(made), "" if objects else " (select meshes to style them)")
         self.report({'INFO'}, msg)

@@ -77,3 +77,49 @@ def test_bad_preset_is_refused_and_nothing_changes(scene_with_mesh, tmp_path):
         bpy.ops.expressive.preset_apply(filepath=str(path))
     assert [l.kind for l in scene.expressive.line_layers] == ['contour']
     assert scene.expressive.iterations == 10
+
+
+def test_presets_choose_the_deferred_form_where_it_exists(scene_with_mesh):
+    from expressive_addon.blender.compositor import setup
+    scene, sphere = scene_with_mesh
+    shipped = presets.shipped()
+    sphere.data.materials.append(bpy.data.materials.new("Mine"))
+    before = sphere.material_slots[0].material
+    # not set up for compositing: AUTO keeps the material form, and the compositor is untouched
+    assert bpy.ops.expressive.preset_apply(filepath=shipped["Enhanced realism (RS)"]) == {'FINISHED'}
+    assert sphere.material_slots[0].material.get("expressive_style") == "RADIANCE_SCALING"
+    assert not setup.is_set_up(scene) and scene.expressive.deferred_style == 'NONE'
+    assert bpy.ops.expressive.restore_materials() == {'FINISHED'}
+    # DEFERRED: the scene's deferred style, set up in the compositor; materials unchanged
+    for name, path in shipped.items():
+        p = presets.load(path)
+        assert bpy.ops.expressive.preset_apply(filepath=path, form='DEFERRED') == {'FINISHED'}, name
+        form = presets.deferred_form(p.style)
+        if form is None:                      # no deferred form on this Blender: the material
+            assert sphere.material_slots[0].material.get("expressive_style") == p.style, name
+            assert bpy.ops.expressive.restore_materials() == {'FINISHED'}
+            continue
+        assert scene.expressive.deferred_style == form[0], name
+        assert sphere.material_slots[0].material == before, name
+        node = next(n for n in setup.sync(scene)["tree"].nodes if n.get(setup.NODE_KEY) == "deferred")
+        assert node.node_tree.name.startswith(setup.DEFERRED_GROUPS[form[0]])
+    # Pencil is the deferred relief map in pencil colours
+    scene.expressive.deferred_style = 'NONE'
+    pencil = presets.load(shipped["Pencil sketch"])
+    if presets.deferred_form("PENCIL") is not None:
+        presets.apply(scene, pencil, [sphere])         # AUTO, now set up: deferred
+        assert scene.expressive.deferred_style == 'RELIEF_MAP'
+        assert tuple(scene.expressive.deferred_base_colour) == pytest.approx((1.0, 1.0, 1.0))
+        assert sphere.material_slots[0].material == before
+    with pytest.raises(ValueError):
+        presets.apply(scene, pencil, [sphere], form='SOMETIMES')
+
+
+def test_deferred_preset_needs_a_camera_and_changes_nothing_without_one(scene_with_mesh):
+    scene, sphere = scene_with_mesh
+    scene.camera = None
+    layers = len(scene.expressive.line_layers)
+    p = presets.load(presets.shipped()["Enhanced realism (RS)"])
+    with pytest.raises(ValueError, match="camera"):
+        presets.apply(scene, p, [sphere], form='DEFERRED')
+    assert len(scene.expressive.line_layers) == layers and scene.expressive.deferred_style == 'NONE'

@@ -7,6 +7,13 @@ but the files are JSON checked by :mod:`core.presets`, never Python to run.
 Applying a preset sets the scene's Expressive settings, replaces the line
 layers, and gives the chosen meshes the preset's style as *copies* of their
 materials (Restore Original Materials undoes it).
+
+A style with a deferred (compositor) form on this Blender
+(:data:`DEFERRED_FORMS`) is applied in that form instead where the scene
+renders through Expressive Compositing (form ``'AUTO'``), or always (form
+``'DEFERRED'``: the compositing is set up if it is not, which adds our nodes
+and touches none of the user's): the scene's Deferred Style is set, and no
+material is copied.
 """
 
 import os
@@ -14,7 +21,37 @@ import os
 import bpy
 
 from ...core import presets as core_presets
+from ..compositor import setup as compositing
 from ..shading import materials
+
+#: Material style -> (its deferred style, the scene settings that make it that style).
+DEFERRED_FORMS = {
+    'RADIANCE_SCALING': ('RADIANCE_SCALING', {}),
+    'XTOON': ('XTOON', {}),
+    'MEAN_CURVATURE_CARTOON': ('MEAN_CURVATURE_CARTOON', {}),
+    'MINIMAL': ('MINIMAL', {}),
+    'RELIEF_MAP': ('RELIEF_MAP', {"deferred_base_colour": (0.0, 0.0, 0.0),
+                                  "deferred_detail_colour": (1.0, 1.0, 1.0)}),
+    'PENCIL': ('RELIEF_MAP', {"deferred_base_colour": (1.0, 1.0, 1.0),
+                              "deferred_detail_colour": (0.0, 0.0, 0.0)}),
+}
+FORMS = ('AUTO', 'DEFERRED', 'MATERIAL')
+
+
+def deferred_form(style):
+    """``(deferred style, settings)`` of material ``style`` where its deferred form
+    runs on this Blender, else None."""
+    form = DEFERRED_FORMS.get(style)
+    return form if form is not None and compositing.deferred_supported(form[0]) else None
+
+
+def uses_deferred(scene, preset, form='AUTO'):
+    """Whether :func:`apply` gives ``scene`` the deferred form of ``preset``'s style."""
+    if form not in FORMS:
+        raise ValueError("form must be one of %s; got %r" % (", ".join(FORMS), form))
+    if preset.style is None or form == 'MATERIAL' or deferred_form(preset.style) is None:
+        return False
+    return form == 'DEFERRED' or compositing.is_set_up(scene)
 
 SHIPPED_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
                            "presets")
@@ -50,9 +87,17 @@ def shipped():
     return out
 
 
-def apply(scene, preset, objects=()):
-    """Apply a :class:`core.presets.Preset` to ``scene`` (and its style to ``objects``).
-    Returns the styled materials made."""
+def apply(scene, preset, objects=(), form='AUTO'):
+    """Apply a :class:`core.presets.Preset` to ``scene`` (and its style to ``objects``,
+    or as the scene's deferred style: see the module doc and :func:`uses_deferred`).
+    Returns the styled materials made (none for the deferred form). Raises
+    ``compositor.setup.SetupError`` where form ``'DEFERRED'`` needs a set-up that
+    the scene cannot have (no camera); the scene is then unchanged."""
+    deferred = uses_deferred(scene, preset, form)
+    if deferred and not compositing.is_set_up(scene):
+        errors = [m for level, m in compositing.check(scene, passes=False) if level == 'ERROR']
+        if errors:
+            raise compositing.SetupError(errors[0])
     st = scene.expressive
     for key, value in preset.settings.items():
         setattr(st, key, value)
@@ -61,7 +106,21 @@ def apply(scene, preset, objects=()):
         st.line_layers.add().from_spec(spec)
     st.line_layer_index = max(0, len(st.line_layers) - 1)
     made = []
-    if preset.style is not None:
+    if deferred:
+        key, settings = deferred_form(preset.style)
+        st.deferred_style = key
+        for prop, value in settings.items():
+            setattr(st, prop, value)
+        names = {v: k for k, v in compositing.DEFERRED_INPUTS.items()}
+        for name, value in preset.style_inputs.items():       # the inputs both forms have
+            prop = names.get(name)
+            if prop in compositing.DEFERRED_SETTINGS[key] and not hasattr(getattr(st, prop), "__len__"):
+                setattr(st, prop, type(getattr(st, prop))(value))
+        if compositing.is_set_up(scene):
+            compositing.sync(scene)
+        else:
+            compositing.setup(scene)
+    elif preset.style is not None:
         for obj in objects:
             if obj.type != 'MESH':
                 continue
