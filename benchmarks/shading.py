@@ -60,9 +60,9 @@ beside the material form's. Goal of the issue: a deferred style adds at most
 5 % to a 1920x1080 Cycles frame at production samples (128 by default) on the
 CPU compositor device. Scene: the same turntable, built afresh at
 ``--deferred-resolution`` (100 %), Cycles on the CPU with its denoiser off
-(``--deferred-denoise`` keeps it: the deferred styles rebuild the frame from
-the light passes, which Cycles does not denoise, and the denoiser is a
-per-pixel cost of its own), adaptive sampling as built;
+(``--deferred-denoise`` keeps it: the denoiser is a per-pixel cost of its
+own, about 70 s a 1080p frame on this CPU, and the deferred styles compute
+their change from the light passes, which Cycles does not denoise), adaptive sampling as built;
 ``compositor_device = 'CPU'``; the add-on is registered for the set-up. Every
 render is preceded by its configuration and an untimed warm-up render (the
 first render that reads a just-enabled light pass can return wrong values),
