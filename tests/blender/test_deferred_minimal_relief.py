@@ -56,8 +56,10 @@ def _read_back(sc, res, extra=()):
     return got
 
 
-def test_minimal_matches_numpy_on_the_same_render():
+@pytest.mark.parametrize("device", ["CPU", "GPU"])
+def test_minimal_matches_numpy_on_the_same_render(device):
     sc = ce.lit_glossy_sphere("CYCLES")
+    sc.render.compositor_device = device     # 'GPU': what the viewport compositor runs
     st = sc.expressive
     st.deferred_style, st.deferred_curvature_scale, st.deferred_threshold = 'MINIMAL', SCALE, 0.4
     st.deferred_light_colour, st.deferred_dark_colour = (0.9, 0.85, 0.7), (0.05, 0.1, 0.2)

@@ -61,9 +61,10 @@ def test_strength_zero_gives_back_combined(engine):
     assert rel < (1e-5 if engine == "CYCLES" else 2e-3), rel
 
 
-@pytest.mark.parametrize("engine", ["CYCLES", "EEVEE"])
-def test_scaled_lobes_match_numpy_on_the_same_passes(engine):
+@pytest.mark.parametrize("engine,device", [("CYCLES", "CPU"), ("EEVEE", "CPU"), ("CYCLES", "GPU")])
+def test_scaled_lobes_match_numpy_on_the_same_passes(engine, device):
     sc = _scene(engine)
+    sc.render.compositor_device = device     # 'GPU': what the viewport compositor runs
     st = sc.expressive
     st.deferred_diffuse_strength, st.deferred_diffuse_invariance = 3.0, 0.4
     st.deferred_specular_strength, st.deferred_specular_invariance = 6.0, 0.6
