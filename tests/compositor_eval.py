@@ -130,6 +130,24 @@ def evaluate(group_name, inputs, outputs, *, size, device='CPU', values=None, pa
 # rendered scenes with light passes (the deferred styles)
 
 
+def _exact_passes(sc, engine, size, samples):
+    """Render settings under which the light passes multiply back to Combined in
+    Cycles (no denoising, a 0.01 px pixel filter), a grey-blue world, EXR output."""
+    sc.render.engine = compat.normalise_engine(engine)
+    sc.render.resolution_x, sc.render.resolution_y = size
+    sc.render.resolution_percentage = 100
+    sc.render.filter_size = 0.01
+    sc.cycles.filter_width = 0.01
+    sc.cycles.samples = samples
+    sc.cycles.use_denoising = False
+    compat.set_eevee_samples(sc, 4)
+    world = bpy.data.worlds.new("World")
+    sc.world = world
+    compat.ensure_node_tree(world).nodes["Background"].inputs["Color"].default_value = (0.2, 0.25, 0.3, 1)
+    exr_output(sc)
+    return sc
+
+
 def lit_glossy_sphere(engine):
     """A sphere with a glossy orange material, a sun and a grey-blue world, 48x36,
     whose light passes multiply back exactly (Cycles: no denoising, 0.01 px filter)."""
@@ -142,19 +160,7 @@ def lit_glossy_sphere(engine):
     bsdf.inputs["Base Color"].default_value = (0.7, 0.4, 0.2, 1.0)
     bsdf.inputs["Roughness"].default_value = 0.3
     sphere.data.materials.append(mat)
-    sc.render.engine = compat.normalise_engine(engine)
-    sc.render.resolution_x, sc.render.resolution_y = 48, 36
-    sc.render.resolution_percentage = 100
-    sc.render.filter_size = 0.01
-    sc.cycles.filter_width = 0.01
-    sc.cycles.samples = 4
-    sc.cycles.use_denoising = False
-    compat.set_eevee_samples(sc, 4)
-    world = bpy.data.worlds.new("World")
-    sc.world = world
-    compat.ensure_node_tree(world).nodes["Background"].inputs["Color"].default_value = (0.2, 0.25, 0.3, 1)
-    exr_output(sc)
-    return sc
+    return _exact_passes(sc, engine, (48, 36), 4)
 
 
 #: Sphere centres (column, row) of :func:`mirror_glass_row` at 64x32, 10 px per unit.
@@ -180,19 +186,7 @@ def mirror_glass_row(engine):
         obj.data.materials.append(mat)
     bpy.ops.mesh.primitive_plane_add(size=40.0, location=(0.0, 0.0, -1.5))
     add_light(sc)
-    sc.render.engine = compat.normalise_engine(engine)
-    sc.render.resolution_x, sc.render.resolution_y = 64, 32
-    sc.render.resolution_percentage = 100
-    sc.render.filter_size = 0.01
-    sc.cycles.filter_width = 0.01
-    sc.cycles.samples = 8
-    sc.cycles.use_denoising = False
-    compat.set_eevee_samples(sc, 4)
-    world = bpy.data.worlds.new("World")
-    sc.world = world
-    compat.ensure_node_tree(world).nodes["Background"].inputs["Color"].default_value = (0.2, 0.25, 0.3, 1)
-    exr_output(sc)
-    return sc
+    return _exact_passes(sc, engine, (64, 32), 8)
 
 
 def two_lamps_sphere(colour_left, left_angle=-0.8, style='MEAN_CURVATURE_CARTOON', **settings):
