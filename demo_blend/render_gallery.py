@@ -17,6 +17,13 @@ For every demo scene it writes, into ``--out``:
   with the same colour scale: the automatic level of detail drops fine detail;
 * ``<scene>_descriptor_importance.png``  with a focus-distance importance map:
   full detail at the nearest part, the coarse scale further away (fig. 4.7 right);
+* relief and turntable (first frame), per engine of ``--style-engines``:
+  ``<scene>_style_<style>_<engine>.png``, every shading style as a material,
+  and ``<scene>_deferred_<style>_<engine>.png``, every style that has a
+  deferred (compositor) form on this Blender, rendered by Blender itself through
+  Set Up Expressive Compositing; on relief also
+  ``relief_deferred_two_lamps_<style>.png`` (plain and deferred styles under a
+  warm lamp from the left and a cool one from the right, first style engine);
 * ``<scene>_lines_<style>.png``  implicit-brush line layers (thesis ch. 7-8):
   ridges and valleys in two styles on relief, contours and ridges on the
   turntable and the deforming mesh, ridges of the wavy field (fig. 7.2);
@@ -235,6 +242,201 @@ def render_styles(stem, scene, frame, desc, out_dir, percentage, samples, engine
     return written
 
 
+class _Saved:
+    """Attribute values to put back: ``save(owner, names)`` records them; ``restore()``
+    sets them again, last saved first."""
+
+    def __init__(self):
+        self._items = []
+
+    def save(self, owner, *names):
+        for n in names:
+            if hasattr(owner, n):
+                self._items.append((owner, n, getattr(owner, n)))
+
+    def restore(self):
+        for owner, n, v in reversed(self._items):
+            try:
+                setattr(owner, n, v)
+            except (AttributeError, TypeError, ValueError):
+                pass
+        self._items.clear()
+
+
+def _deferred_keys(setup):
+    """The deferred styles (``setup.DEFERRED_GROUPS`` keys) this Blender runs, in dict order."""
+    return [k for k in setup.DEFERRED_GROUPS if setup.deferred_supported(k)]
+
+
+def _two_lamps(scene):
+    """Hide the scene's lights and add a warm (orange) sun from the left, towards the
+    camera, and a cool (blue) one from the right, away from it, both low (so the walls
+    of a groove facing each way take one lamp's colour). Returns an undo."""
+    hidden = [(o, o.hide_render) for o in scene.objects if o.type == 'LIGHT']
+    for o, _ in hidden:
+        o.hide_render = True
+    cam = scene.camera.matrix_world.to_3x3()
+    right, back = cam @ Vector((1.0, 0.0, 0.0)), cam @ Vector((0.0, 0.0, 1.0))
+    right.z = back.z = 0.0
+    right.normalize()
+    back.normalize()
+    added = []
+    for name, rgb, side, front in (("Warm", (1.0, 0.38, 0.06), -1.0, 0.6),
+                                   ("Cool", (0.08, 0.35, 1.0), 1.0, -0.3)):
+        light = bpy.data.lights.new("Expressive demo %s lamp" % name, 'SUN')
+        light.color, light.energy, light.angle = rgb, 3.5, 0.05
+        obj = bpy.data.objects.new(light.name, light)
+        scene.collection.objects.link(obj)
+        towards_lamp = side * right + front * back + Vector((0.0, 0.0, 0.7))
+        obj.rotation_euler = (-towards_lamp).to_track_quat('-Z', 'Y').to_euler()
+        added.append((obj, light))
+
+    def undo():
+        for obj, light in added:
+            bpy.data.objects.remove(obj)
+            bpy.data.lights.remove(light)
+        for o, h in hidden:
+            o.hide_render = h
+    return undo
+
+
+def render_deferred(stem, scene, frame, desc, out_dir, percentage, samples, engines, log,
+                    two_lamps=False):
+    """The deferred (compositor) form of every shading style that has one, beside
+    :func:`render_styles`: ``<stem>_deferred_<style>_<engine>.png``.
+
+    Each is Blender's own render (what F12 and ``blender -b`` write) of the scene
+    set up with Set Up Expressive Compositing and that ``deferred_style``, no line
+    layers, on the CPU compositor. The curvature scale is the material gallery's
+    gain (90th percentile of |H| -> tanh(1)) on a compositor descriptor of the
+    same diffusion steps; radiance scaling at strength 3 on both lobes. Displayed
+    with the Standard view transform, like the material gallery. With
+    ``two_lamps``, also the plain frame, the deferred X-Toon (5.x), mean-curvature
+    cartoon and radiance scaling under a warm lamp from the left and a cool one
+    from the right, on the first engine: ``<stem>_deferred_two_lamps_<style>.png``.
+    The scene is left as it was (the add-on is registered for the renders if it
+    is not).
+    """
+    import expressive_addon
+    from expressive_addon.blender.compositor import setup
+    keys = _deferred_keys(setup)
+    skipped = [k for k in setup.DEFERRED_GROUPS if k not in keys]
+    if skipped:
+        log("  %s deferred: %s need Blender 5.x here (skipped)" % (
+            stem, ", ".join(setup.deferred_label(k) for k in skipped)))
+    registered_here = not expressive_addon._registered
+    if registered_here:
+        expressive_addon.register()
+    st = scene.expressive
+    r = scene.render
+    vl = setup.render_layer(scene)
+    tree_before = compat.compositor_tree(scene)
+    saved = _Saved()
+    saved.save(r, "filepath", "resolution_percentage", "engine", "compositor_device",
+               "use_compositing", "use_sequencer", "use_file_extension", "use_stamp")
+    saved.save(r.image_settings, "file_format", "color_mode", "color_depth", "compression",
+               "media_type")
+    saved.save(scene.view_settings, "look", "view_transform", "exposure", "gamma")
+    saved.save(scene.cycles, "samples", "use_adaptive_sampling", "shading_system", "device")
+    saved.save(scene.eevee, "taa_render_samples")
+    frame_before = scene.frame_current
+    saved.save(st, "deferred_style", "deferred_curvature_scale", "deferred_diffuse_strength",
+               "deferred_specular_strength", "foreshortening", "iterations", "descriptor_scale",
+               "importance_mode", "descriptor_on_render", "lines_on_render")
+    saved.save(vl, "use_pass_normal", "use_pass_z", *[f for f, _, _ in setup.LIGHT_PASSES])
+    for layer in st.line_layers:         # no line layers in these frames
+        saved.save(layer, "enabled")
+        layer.enabled = False
+    written = []
+    try:
+        gain = 1.0 / max(_view_scale(desc), 1e-6)
+        ratio = percentage / 100.0
+        st.foreshortening = DESCRIPTOR["foreshortening"]
+        st.descriptor_scale, st.importance_mode = 0.0, 'NONE'
+        # the compositor diffuses Iterations x (percentage / 100)^2 steps at this size:
+        # as many steps as the NumPy descriptor of the gallery (DESCRIPTOR at this size)
+        st.iterations = int(round(DESCRIPTOR["iterations"] / (ratio * ratio)))
+        st.descriptor_on_render = st.lines_on_render = False
+        st.deferred_curvature_scale = gain
+        st.deferred_diffuse_strength = st.deferred_specular_strength = 3.0
+        if hasattr(r.image_settings, "media_type"):
+            r.image_settings.media_type = 'IMAGE'
+        r.image_settings.file_format = 'PNG'
+        r.image_settings.color_mode = 'RGB'
+        r.image_settings.color_depth = '8'
+        r.image_settings.compression = 90
+        r.resolution_percentage = int(percentage)
+        r.compositor_device = 'CPU'      # this machine's GPU device is software OpenGL
+        r.use_compositing, r.use_sequencer = True, False
+        r.use_file_extension, r.use_stamp = False, False
+        scene.view_settings.view_transform = 'Standard'   # as the material gallery shows
+        scene.view_settings.exposure, scene.view_settings.gamma = 0.0, 1.0
+        scene.cycles.shading_system = False
+        scene.cycles.samples, scene.cycles.use_adaptive_sampling = int(samples), False
+        scene.cycles.device = 'CPU'
+        compat.set_eevee_samples(scene, samples)
+        scene.frame_set(frame)
+        warmed = set()
+
+        def render(key, engine, path, what):
+            try:
+                st.deferred_style = key
+            except TypeError:        # a group without its panel entry yet
+                log("  %s deferred %s: not a Deferred Style choice here (skipped)" % (stem, what))
+                return
+            r.engine = compat.normalise_engine(engine)
+            setup.setup(scene)
+            try:
+                # The first render that reads a light pass just turned on can return
+                # it ~300x too bright (seen on 5.2): one render, not written, first.
+                if (r.engine, key in setup.PASS_STYLES) not in warmed:
+                    t0 = time.time()
+                    bpy.ops.render.render(write_still=False)
+                    warmed.update({(r.engine, False), (r.engine, key in setup.PASS_STYLES)})
+                    log("  %s deferred warm-up render (%s): %.1f s" % (stem, engine,
+                                                                        time.time() - t0))
+                t0 = time.time()
+                r.filepath = path
+                bpy.ops.render.render(write_still=True)
+                written.append(path)
+                log("  %s deferred %s (%s): %.1f s" % (stem, what, engine, time.time() - t0))
+            finally:
+                setup.remove(scene)
+
+        for engine in engines:
+            for key in keys:
+                render(key, engine, os.path.join(out_dir, "%s_deferred_%s_%s.png" % (
+                    stem, key.lower(), engine.lower())), setup.deferred_label(key))
+        if two_lamps and engines:
+            # X-Toon's tones follow the lamps' brightness, the cartoon and the radiance
+            # scaling their colours too
+            lamp_keys = [k for k in ("XTOON", "MEAN_CURVATURE_CARTOON", "RADIANCE_SCALING")
+                         if k in keys]
+            undo = _two_lamps(scene)
+            try:
+                for key in ['NONE'] + lamp_keys:
+                    label = "plain" if key == 'NONE' else key.lower()
+                    render(key, engines[0], os.path.join(
+                        out_dir, "%s_deferred_two_lamps_%s.png" % (stem, label)),
+                        "two lamps, %s" % ("plain" if key == 'NONE' else
+                                           setup.deferred_label(key)))
+            finally:
+                undo()
+    finally:
+        saved.restore()
+        scene.frame_set(frame_before)
+        tree = compat.compositor_tree(scene)
+        if tree_before is None and tree is not None:      # the set-up made it: take it out
+            if compat.IS_5:
+                scene.compositing_node_group = None
+                bpy.data.node_groups.remove(tree)
+            else:
+                scene.use_nodes = False
+        if registered_here:
+            expressive_addon.unregister()
+    return written
+
+
 def render_scene(name, frames, out_dir, blend_dir, percentage, samples, engine, log,
                  style_engines=("CYCLES", "EEVEE")):
     bpy.ops.wm.open_mainfile(filepath=os.path.join(blend_dir, name + ".blend"))
@@ -264,6 +466,8 @@ def render_scene(name, frames, out_dir, blend_dir, percentage, samples, engine, 
             if name in STYLED and style_engines:
                 written += render_styles(stem, scene, frame, desc, out_dir, percentage, samples,
                                          style_engines, log)
+                written += render_deferred(stem, scene, frame, desc, out_dir, percentage, samples,
+                                           style_engines, log, two_lamps=name == "relief")
         else:
             desc = descriptor_frames.compute(p, descriptor_frames.DescriptorSettings(**DESCRIPTOR))
             written.append(images.write_png(os.path.join(out_dir, stem + "_descriptor.png"),
