@@ -5,6 +5,7 @@ import os
 import bpy
 from bpy.props import BoolProperty, EnumProperty, StringProperty
 
+from ..blender.compositor import setup
 from ..blender.pipeline import presets
 
 
@@ -61,7 +62,7 @@ class EXPRESSIVE_OT_preset_apply(bpy.types.Operator):
         msg = "Preset %r: %d line layer(s)" % (preset.name, len(preset.lines))
         if deferred:
             msg += ", deferred %s in the compositor (materials unchanged)" % (
-                presets.compositing.deferred_label(context.scene.expressive.deferred_style))
+                setup.deferred_label(context.scene.expressive.deferred_style))
         elif preset.style and self.apply_style:
             msg += ", style on %d material slot(s)%s" % (
                 len(made), "" if objects else " (select meshes to style them)")

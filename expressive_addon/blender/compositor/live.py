@@ -25,12 +25,7 @@ def signature(scene):
     parts = [st.foreshortening, st.iterations, st.descriptor_scale, scene.render.resolution_y,
              st.importance_mode, st.focus_distance, st.focus_falloff,
              st.importance_image.name if st.importance_image else None,
-             st.deferred_style, st.deferred_curvature_scale, st.deferred_anisotropy,
-             st.deferred_diffuse_strength, st.deferred_diffuse_invariance,
-             st.deferred_specular_strength, st.deferred_specular_invariance,
-             st.deferred_contrast, st.deferred_levels, st.deferred_sharpness,
-             st.deferred_threshold, st.deferred_reflections, tuple(st.deferred_light_colour), tuple(st.deferred_dark_colour),
-             tuple(st.deferred_base_colour), tuple(st.deferred_detail_colour)]
+             st.deferred_style, sorted(setup.deferred_values(st).items())]
     for l in st.line_layers:
         parts.append(tuple(tuple(v) if hasattr(v, "__len__") and not isinstance(v, str) else v
                            for v in (getattr(l, f) for f in _LAYER_FIELDS)))
