@@ -224,7 +224,24 @@ def read_rgb(sc, tree, out, colour_socket):
 
 
 def rl_socket(rl, name):
+    """Render Layers output ``name`` (a 5.x pass name, or ``(5.x name, 4.5 name)``), or None."""
+    if isinstance(name, tuple):
+        return compat.render_pass(rl, *name)
     for flag, name5, name4 in setup.LIGHT_PASSES:
         if name5 == name:
             return compat.render_pass(rl, name5, name4)
     return rl.outputs.get(name)
+
+
+def read_passes(sc, tree, out, rl, names):
+    """``{key: (H, W, 3)}`` of the Render Layers passes ``names`` ({key: pass name, as
+    :func:`rl_socket` takes}) that the view layer has. Measured on 5.2: the first render
+    that reads a light pass just turned on can return it about 300x too bright in the
+    written EXR (later renders of the same scene are right), so one render comes first."""
+    read_rgb(sc, tree, out, rl_socket(rl, "Diffuse Direct"))
+    got = {}
+    for key, name in names.items():
+        s = rl_socket(rl, name)
+        if s is not None:
+            got[key] = read_rgb(sc, tree, out, s)
+    return got

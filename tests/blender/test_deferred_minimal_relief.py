@@ -41,11 +41,8 @@ def _read_back(sc, res, extra=()):
     rl = next(n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers')
     got = {}
     if setup.render_layer(sc).use_pass_diffuse_direct:             # the styles that read light
-        ce.read_rgb(sc, tree, out, ce.rl_socket(rl, "Diffuse Direct"))  # the first read of a new pass: see test_deferred_shading
-        got["light"] = ce.read_rgb(sc, tree, out, ce.rl_socket(rl, "Diffuse Direct"))
-        di = ce.rl_socket(rl, "Diffuse Indirect")
-        if di is not None:
-            got["light"] = got["light"] + ce.read_rgb(sc, tree, out, di)
+        light = ce.read_passes(sc, tree, out, rl, {"d": "Diffuse Direct", "i": "Diffuse Indirect"})
+        got["light"] = light["d"] + light.get("i", 0)
     got.update({"comb": ce.read_rgb(sc, tree, out, rl.outputs["Image"]),
            "styled": ce.read_rgb(sc, tree, out, node.outputs["Styled"])})
     names = ["k1", "k2", "Valid"]

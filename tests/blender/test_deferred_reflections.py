@@ -45,12 +45,7 @@ def _read(sc, res, styled_from="Styled"):
     tree, node = res["tree"], res["deferred"]
     out = compat.compositor_output(tree)
     rl = next(n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers')
-    ce.read_rgb(sc, tree, out, ce.rl_socket(rl, "Diffuse Direct"))   # the first read of a new pass: see test_deferred_shading
-    passes = {}
-    for key, name in PASSES.items():
-        s = compat.render_pass(rl, *name) if isinstance(name, tuple) else ce.rl_socket(rl, name)
-        if s is not None:
-            passes[key] = ce.read_rgb(sc, tree, out, s)
+    passes = ce.read_passes(sc, tree, out, rl, PASSES)
     comb = ce.read_rgb(sc, tree, out, rl.outputs["Image"])
     return passes, comb, ce.read_rgb(sc, tree, out, node.outputs[styled_from])
 

@@ -41,7 +41,6 @@ def _scene(engine):
 
 
 _rgb = ce.read_rgb
-_rl_socket = ce.rl_socket
 
 
 @pytest.mark.parametrize("engine", ["CYCLES", "EEVEE"])
@@ -73,15 +72,7 @@ def test_scaled_lobes_match_numpy_on_the_same_passes(engine, device):
     tree, node = res["tree"], res["deferred"]
     out = compat.compositor_output(tree)
     rl = next(n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers')
-    # Measured on 5.2: the first render that reads a light pass just turned on can return it
-    # about 300x too bright in the written EXR (later renders of the same scene are right):
-    # render once before reading the passes back.
-    _rgb(sc, tree, out, _rl_socket(rl, "Diffuse Direct"))
-    passes = {}
-    for key, name in PASSES.items():
-        s = _rl_socket(rl, name)
-        if s is not None:
-            passes[key] = _rgb(sc, tree, out, s)
+    passes = ce.read_passes(sc, tree, out, rl, PASSES)
     kappa = ce.render_channels(sc, tree, out.inputs[0], [node.outputs["Kappa"]])[0]
     styled = _rgb(sc, tree, out, node.outputs["Styled"])
     comb = _rgb(sc, tree, out, rl.outputs["Image"])

@@ -44,11 +44,9 @@ def test_xtoon_matches_numpy_on_the_same_render():
     tree, node, dnode = res["tree"], res["deferred"], res["descriptor"]
     out = compat.compositor_output(tree)
     rl = next(n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers')
-    ce.read_rgb(sc, tree, out, ce.rl_socket(rl, "Diffuse Direct"))      # the first read of a new pass: see test_deferred_shading
-    dd = ce.read_rgb(sc, tree, out, ce.rl_socket(rl, "Diffuse Direct"))
-    di = ce.rl_socket(rl, "Diffuse Indirect")
-    di = ce.read_rgb(sc, tree, out, di) if di is not None else 0
-    dc = ce.read_rgb(sc, tree, out, ce.rl_socket(rl, "Diffuse Color"))
+    p = ce.read_passes(sc, tree, out, rl, {"dd": "Diffuse Direct", "di": "Diffuse Indirect",
+                                           "dc": "Diffuse Color"})
+    dd, di, dc = p["dd"], p.get("di", 0), p["dc"]
     comb = ce.read_rgb(sc, tree, out, rl.outputs["Image"])
     k1, k2, valid = ce.render_channels(sc, tree, out.inputs[0],
                                        [dnode.outputs["k1"], dnode.outputs["k2"], dnode.outputs["Valid"]])
