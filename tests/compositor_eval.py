@@ -9,6 +9,8 @@ Rows are top-down here, as in ``core``.
 """
 
 import os
+import subprocess
+import sys
 import tempfile
 
 import bpy
@@ -245,3 +247,50 @@ def read_passes(sc, tree, out, rl, names):
         if s is not None:
             got[key] = read_rgb(sc, tree, out, s)
     return got
+
+
+# --------------------------------------------------------------------------
+# a saved file rendered in a process without the add-on
+
+
+_RENDER_SCRIPT = r"""
+import sys, bpy
+bpy.ops.wm.open_mainfile(filepath=sys.argv[-2])
+sc = bpy.context.scene
+assert "expressive_addon" not in sys.modules
+if sys.argv[-1] == "animation":
+    bpy.ops.render.render(animation=True)
+else:
+    sc.render.filepath = sys.argv[-1]
+    bpy.ops.render.render(write_still=True)
+print("RENDERED", "expressive_addon" in sys.modules)
+"""
+
+
+def read_exr_rgb(path):
+    """The R, G and B planes of a written EXR as (H, W, 3), rows top-down."""
+    ch, _ = exr.read_channels(str(path))
+    by = {k.rpartition(".")[2]: v for k, v in ch.items()}
+    return np.dstack([by[c] for c in "RGB"])
+
+
+def render_still(sc, path):
+    """Blender's own render of ``sc`` written to the 32-bit EXR ``path``, read back (RGB)."""
+    sc.render.image_settings.file_format = 'OPEN_EXR'
+    sc.render.image_settings.color_depth = '32'
+    sc.render.filepath = str(path)
+    bpy.ops.render.render(write_still=True)
+    return read_exr_rgb(path)
+
+
+def render_without_addon(blend, what, tmp_path):
+    """Render ``blend`` in a fresh Python that never imports the add-on: to the
+    file ``what``, or its animation where ``what`` is "animation"."""
+    script = tmp_path / "render.py"
+    script.write_text(_RENDER_SCRIPT)
+    env = dict(os.environ, PYTHONPATH="")
+    r = subprocess.run([sys.executable, str(script), str(blend), str(what)], capture_output=True,
+                       text=True, timeout=300, cwd=str(tmp_path), env=env)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    assert "RENDERED False" in r.stdout
+    return r

@@ -8,17 +8,15 @@ dark inside Blender's own frame.
 
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
 
+import compositor_eval as ce  # noqa: E402
 from bpy_scenes import add_camera, add_light, add_sphere, reset  # noqa: E402
 from expressive_addon.blender import compat
-from expressive_addon.blender.passes_io import exr
 from expressive_addon.blender.compositor import groups, live, setup
 
 pytestmark = pytest.mark.usefixtures("registered")
@@ -161,39 +159,10 @@ def test_limits_are_reported():
 # frames rendered by Blender
 
 
-_RENDER_SCRIPT = r"""
-import sys, bpy
-bpy.ops.wm.open_mainfile(filepath=sys.argv[-2])
-sc = bpy.context.scene
-assert "expressive_addon" not in sys.modules
-if sys.argv[-1] == "animation":
-    bpy.ops.render.render(animation=True)
-else:
-    sc.render.filepath = sys.argv[-1]
-    bpy.ops.render.render(write_still=True)
-print("RENDERED", "expressive_addon" in sys.modules)
-"""
+_fresh_render = ce.render_without_addon
 
 
-def _fresh_render(blend, what, tmp_path):
-    script = tmp_path / "render.py"
-    script.write_text(_RENDER_SCRIPT)
-    env = dict(os.environ, PYTHONPATH="")
-    r = subprocess.run([sys.executable, str(script), str(blend), str(what)], capture_output=True,
-                       text=True, timeout=300, cwd=str(tmp_path), env=env)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    assert "RENDERED False" in r.stdout
-    return r
-
-
-def _still(sc, path):
-    sc.render.image_settings.file_format = 'OPEN_EXR'
-    sc.render.image_settings.color_depth = '32'
-    sc.render.filepath = str(path)
-    bpy.ops.render.render(write_still=True)
-    ch, _ = exr.read_channels(str(path))
-    by = {k.rpartition(".")[2]: v for k, v in ch.items()}
-    return np.dstack([by[c] for c in "RGB"])
+_still = ce.render_still
 
 
 def _ring(H, W, radius_px):
@@ -211,10 +180,7 @@ def test_saved_file_renders_the_same_without_the_addon(tmp_path):
     blend = tmp_path / "scene.blend"
     bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
     _fresh_render(blend, tmp_path / "without.exr", tmp_path)
-    ch, _ = exr.read_channels(str(tmp_path / "without.exr"))
-    by = {k.rpartition(".")[2]: v for k, v in ch.items()}
-    without = np.dstack([by[c] for c in "RGB"])
-    assert np.array_equal(with_addon, without)
+    assert np.array_equal(with_addon, ce.read_exr_rgb(tmp_path / "without.exr"))
     # and the frame holds the lines: the sphere's outline (radius 1 of an ortho scale 3 frame
     # 64 px wide: 21.3 px) is inked black where the plain render is grey or lit
     H, W = plain.shape[:2]

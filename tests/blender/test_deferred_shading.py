@@ -130,3 +130,19 @@ def test_every_style_is_set_up_with_its_settings_or_reported(style):
     assert {"Image", "Combined"} <= links
     if style in setup.PASS_STYLES:
         assert "Diffuse Direct" in links and setup.render_layer(sc).use_pass_diffuse_direct
+
+
+@pytest.mark.parametrize("style", [s for s in sorted(setup.DEFERRED_GROUPS) if setup.deferred_supported(s)])
+def test_saved_file_renders_the_style_without_the_addon(style, tmp_path):
+    sc = _scene("CYCLES")
+    sc.expressive.deferred_style = style
+    sc.expressive.deferred_curvature_scale = 25.0
+    plain = ce.render_still(sc, tmp_path / "plain.exr")            # no compositor yet
+    setup.setup(sc)
+    ce.render_still(sc, tmp_path / "warm.exr")          # the first read of a new pass: see above
+    with_addon = ce.render_still(sc, tmp_path / "with.exr")
+    assert np.abs(with_addon - plain).max() > 0.02               # the style is in the frame
+    blend = tmp_path / "scene.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
+    ce.render_without_addon(blend, tmp_path / "without.exr", tmp_path)
+    assert np.array_equal(with_addon, ce.read_exr_rgb(tmp_path / "without.exr"))
