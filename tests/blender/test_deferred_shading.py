@@ -146,3 +146,26 @@ def test_saved_file_renders_the_style_without_the_addon(style, tmp_path):
     bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
     ce.render_without_addon(blend, tmp_path / "without.exr", tmp_path)
     assert np.array_equal(with_addon, ce.read_exr_rgb(tmp_path / "without.exr"))
+
+
+def test_switching_style_links_only_what_the_new_style_reads():
+    styles = [s for s in sorted(setup.DEFERRED_GROUPS) if setup.deferred_supported(s)]
+
+    def links(sc):
+        tree = compat.compositor_tree(sc)
+        node = next(n for n in tree.nodes if n.get(setup.NODE_KEY) == "deferred")
+        return sorted((l.from_socket.name, l.to_socket.name) for l in tree.links if l.to_node == node)
+    fresh = {}
+    for style in styles:
+        sc = _scene("CYCLES")
+        sc.expressive.deferred_style = style
+        setup.setup(sc)
+        fresh[style] = links(sc)
+    sc = _scene("CYCLES")
+    for before in styles:                    # every style after every other, in one scene
+        for after in styles:
+            sc.expressive.deferred_style = before
+            setup.setup(sc)
+            sc.expressive.deferred_style = after
+            setup.sync(sc)
+            assert links(sc) == fresh[after], (before, after)

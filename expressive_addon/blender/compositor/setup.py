@@ -324,10 +324,6 @@ def setup(scene):
     vl = render_layer(scene)
     vl.use_pass_normal = True
     vl.use_pass_z = True
-    if scene.expressive.deferred_style in PASS_STYLES:
-        for flag, _, _ in LIGHT_PASSES:
-            if hasattr(vl, flag):
-                setattr(vl, flag, True)
     tree, out, created = compat.ensure_compositor_tree(scene)
     if out is None:
         out = _output(tree)
@@ -363,7 +359,7 @@ def sync(scene, tree=None, out=None, rl=None):
         dnode.location = (rl.location.x + 300, rl.location.y - 400)
     want = groups.descriptor_params(steps)
     if dnode.node_tree is None or _params_of(dnode.node_tree) != want:
-        dnode.node_tree = groups.ensure_descriptor_group(steps)
+        _use_group(tree, dnode, groups.ensure_descriptor_group(steps))
     dnode.label = "Expressive Descriptor"
     _link(tree, rl.outputs["Normal"], dnode.inputs["Normal"])
     _link(tree, rl.outputs["Depth"], dnode.inputs["Depth"])
@@ -394,9 +390,9 @@ def sync(scene, tree=None, out=None, rl=None):
         node["expressive_layer"] = i
         params, values = layer_values(scene, layer)
         if node.node_tree is None or _params_of(node.node_tree) != params:
-            node.node_tree = groups.ensure_lines_group(params["kind"], params["samples"],
-                                                       params["steps"], params["colour"],
-                                                       params["mode"])
+            _use_group(tree, node, groups.ensure_lines_group(params["kind"], params["samples"],
+                                                             params["steps"], params["colour"],
+                                                             params["mode"]))
         node.label = "Expressive Lines: %s" % layer.name
         node.location = (out.location.x - 260 * (len(layers) - i) - 40, out.location.y - 500)
         _set_inputs(node, values)
@@ -439,6 +435,11 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
         if node is not None:
             tree.nodes.remove(node)
         return source              # 4.5's Map UV has no bilinear read: reported by check()
+    if st.deferred_style in PASS_STYLES:       # the light passes it reads (also when the
+        vl = render_layer(scene)                # panel switches to it after set-up)
+        for flag, _, _ in LIGHT_PASSES:
+            if hasattr(vl, flag) and not getattr(vl, flag):
+                setattr(vl, flag, True)
     if st.deferred_style in MAP_UV_STYLES:
         from ..shading import relief_maps
         relief_maps.relief_map_image()
@@ -448,7 +449,7 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
             node = tree.nodes.new('CompositorNodeGroup')
             node[NODE_KEY] = "deferred"
             node.parent = frame
-        node.node_tree = node_builder.ensure_group(name)
+        _use_group(tree, node, node_builder.ensure_group(name))
     if st.deferred_style in MAP_UV_STYLES:
         relief_maps.sync_deferred_images()     # the map the material styles read
     node.label = name
@@ -537,6 +538,17 @@ def _params_of(tree):
         return json.loads(tree.get(node_builder.PARAMS_KEY, "{}"))
     except ValueError:
         return None
+
+
+def _use_group(tree, node, group):
+    """Give our group node ``node`` the tree ``group``, first taking out the links into
+    it: Blender keeps a group node's input links by position when its tree changes, so
+    a link would land on whatever input now has that position (another style's
+    Contrast fed by the last one's k2). The caller links what the new tree reads."""
+    for sock in node.inputs:
+        for link in list(sock.links):
+            tree.links.remove(link)
+    node.node_tree = group
 
 
 def _link(tree, src, dst):
