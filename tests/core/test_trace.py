@@ -1,0 +1,338 @@
+"""Lines as vectors (issue 22): tracing the implicit-brush lines into strokes
+(core.trace) and writing them as SVG (core.svg). No bpy. Frame coordinates:
+x right, y down, pixel centres at +0.5."""
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from expressive_addon.core import brushes, lines, svg, trace
+from expressive_addon.core.line_layers import FrameInputs, LayerSpec, profiles_of
+
+from svg_raster import find_chromium, iou, rasterise
+
+
+def aa_disk(n, R, cx, cy, ss=8):
+    """Area coverage (ss x ss supersampled) of the disk of radius R at (cx, cy)."""
+    o = (np.arange(ss) + 0.5) / ss
+    row, col = np.mgrid[0:n, 0:n].astype(np.float64)
+    cov = np.zeros((n, n))
+    for a in o:
+        for b in o:
+            cov += np.hypot(col + a - cx, row + b - cy) < R
+    return (cov / ss / ss).astype(np.float32)
+
+
+def wavy_profiles(n=161, s=4.0):
+    """The wavy surface of fig. 7.2 (tests/core/test_lines.py): h = cos(r/s) / (1 + 0.2 r/s)."""
+    c = (n - 1) / 2
+    row, col = np.mgrid[0:n, 0:n].astype(np.float64)
+    x, y = col - c, c - row
+    r = np.hypot(x, y)
+    h = (np.cos(r / s) / (1 + 0.2 * r / s)).astype(np.float32)
+    d = (np.stack((x, y), -1) / np.maximum(r, 1e-9)[..., None]).astype(np.float32)
+    return lines.smooth_skeleton(lines.extract_profiles(h, d)), c
+
+
+def ridge_field(n, lines_, sigma=1.5):
+    """h = the max over straight ridges ``(angle, (x0, y0), amplitude(x, y))``
+    of amplitude * exp(-d^2 / 2 sigma^2); theta the normal of the ridge that
+    wins. Grid: x = column, y = row (down); theta in (x right, y up)."""
+    row, col = np.mgrid[0:n, 0:n].astype(np.float64)
+    best = np.full((n, n), -1.0)
+    theta = np.zeros((n, n, 2))
+    for ang, (x0, y0), amp in lines_:
+        nx, ny = -np.sin(ang), np.cos(ang)            # normal, x right, y up
+        X, Y = col - x0, -(row - y0)
+        dist = X * nx + Y * ny
+        h = amp(col, row) * np.exp(-dist ** 2 / (2 * sigma ** 2))
+        win = h > best
+        best = np.where(win, h, best)
+        sgn = np.sign(dist + 1e-9)[..., None]
+        theta = np.where(win[..., None], np.stack((np.full_like(X, nx), np.full_like(X, ny)), -1) * sgn,
+                         theta)
+    h, th = best.astype(np.float32), theta.astype(np.float32)
+    g = lines.singularity(th)
+    return lines.smooth_skeleton(lines.extract_profiles(h, th, g))
+
+
+def dense(stroke, step=0.05):
+    """Points every ``step`` px along a stroke's polyline."""
+    p = stroke.points.astype(np.float64)
+    if stroke.closed:
+        p = np.concatenate((p, p[:1]))
+    out = [p[:1]]
+    for a, b in zip(p[:-1], p[1:]):
+        k = max(1, int(np.ceil(np.hypot(*(b - a)) / step)))
+        t = (np.arange(1, k + 1) / k)[:, None]
+        out.append(a + t * (b - a))
+    return np.concatenate(out)
+
+
+def distance_to_line(pts, ang, x0, y0):
+    nx, ny = -np.sin(ang), np.cos(ang)
+    return (pts[:, 0] - 0.5 - x0) * nx - (pts[:, 1] - 0.5 - y0) * ny
+
+
+# ---------------------------------------------------------------------------
+# geometry
+
+
+def test_analytic_disk_contour_is_one_closed_path_on_the_circle():
+    n, R, cx, cy = 128, 40.3, 64.2, 63.7
+    lum = 1 - 0.8 * aa_disk(n, R, cx, cy)
+    spec = LayerSpec(name="Edges", kind="luminance_edge", size=2.0, scale=0.0)
+    layer = trace.trace_layer(spec, FrameInputs(luminance=lum))
+    assert len(layer.strokes) == 1
+    s = layer.strokes[0]
+    assert s.closed and len(s) >= 12
+    dv = np.hypot(s.points[:, 0] - cx, s.points[:, 1] - cy) - R
+    assert np.sqrt(np.mean(dv ** 2)) < 0.1
+    # between the vertices the polyline stays within the tolerance (chords sag inside)
+    q = dense(s)
+    dq = np.hypot(q[:, 0] - cx, q[:, 1] - cy) - R
+    assert np.abs(dq).max() < trace.DEFAULT_TOLERANCE + 0.1
+    # simplified: far fewer vertices than the ~250 pixels of line
+    assert len(s) < 80
+
+
+def test_point_sampled_depth_disk_contour_is_one_closed_path():
+    """Depth is point-sampled (one depth per pixel), so the silhouette's
+    skeleton is a staircase quantised to pixel edges; smoothing along the
+    chain brings it back to about 0.1 px (documented limit: under 0.15)."""
+    n, R, cx, cy = 128, 40.3, 64.2, 63.7
+    row, col = np.mgrid[0:n, 0:n].astype(np.float64)
+    depth = np.where(np.hypot(col + 0.5 - cx, row + 0.5 - cy) < R, 5.0, np.inf).astype(np.float32)
+    layer = trace.trace_layer(LayerSpec(kind="contour", size=2.0), FrameInputs(depth=depth))
+    assert len(layer.strokes) == 1 and layer.strokes[0].closed
+    s = layer.strokes[0]
+    dv = np.hypot(s.points[:, 0] - cx, s.points[:, 1] - cy) - R
+    assert np.sqrt(np.mean(dv ** 2)) < 0.15
+    assert np.abs(dv).max() < 0.5
+
+
+def test_wavy_ridge_rings_give_one_path_each_on_the_analytic_radii():
+    p, c = wavy_profiles()
+    strokes = trace.trace_profiles(p, width=2.0)
+    rings = np.array([24.78, 50.04, 75.23])       # maxima of cos(r)/(1 + 0.2 r), x 4 px
+    for R in rings:
+        near = []
+        for s in strokes:
+            r = np.hypot(s.points[:, 0] - c - 0.5, s.points[:, 1] - c - 0.5)
+            if np.all(np.abs(r - R) < 2):
+                near.append((s, r))
+        assert len(near) == 1, "ring %.2f: %d paths" % (R, len(near))
+        s, r = near[0]
+        assert s.closed
+        assert np.abs(r - R).max() < 0.25
+        assert s.length > 2 * np.pi * R * 0.97
+
+
+def test_crossing_lines_each_stay_one_path_through_the_junction():
+    n, x0, y0 = 121, 60.3, 60.7
+    a1, a2 = 0.3, 1.7
+    one = lambda col, row: np.ones_like(col)  # noqa: E731
+    p = ridge_field(n, [(a1, (x0, y0), one), (a2, (x0, y0), one)])
+    # the junction is singular: the raster has no line there, the tracing bridges it
+    assert not p.valid[int(y0) - 1:int(y0) + 2, int(x0) - 1:int(x0) + 2].all()
+    strokes = trace.trace_profiles(p, width=2.0, min_height=0.1)
+    for ang in (a1, a2):
+        on = [s for s in strokes if np.all(np.abs(distance_to_line(s.points, ang, x0, y0)) < 1.0)]
+        assert len(on) == 1, "line at %.1f rad: %d paths" % (ang, len(on))
+        pts = on[0].points
+        t = (pts[:, 0] - 0.5 - x0) * np.cos(ang) - (pts[:, 1] - 0.5 - y0) * np.sin(ang)
+        assert t.min() < -40 and t.max() > 40          # through the junction, both sides
+    assert len(strokes) == 2
+
+
+def test_t_junction_keeps_the_bar_whole():
+    n = 121
+    one = lambda col, row: np.ones_like(col)  # noqa: E731
+    stem = lambda col, row: (row > 60.7).astype(np.float64)  # noqa: E731  (below the bar only)
+    p = ridge_field(n, [(0.0, (60.3, 60.7), one), (np.pi / 2, (60.3, 60.7), stem)])
+    strokes = trace.trace_profiles(p, width=2.0, min_height=0.1)
+    bar = [s for s in strokes if np.all(np.abs(distance_to_line(s.points, 0.0, 60.3, 60.7)) < 1.0)]
+    assert len(bar) == 1
+    assert bar[0].points[:, 0].min() < 10 and bar[0].points[:, 0].max() > 110
+    assert len(strokes) <= 2
+
+
+def test_straight_line_simplifies_to_its_two_ends():
+    amp = lambda col, row: np.ones_like(col)  # noqa: E731
+    p = ridge_field(64, [(0.2, (32.0, 32.4), amp)])
+    strokes = trace.trace_profiles(p, width=2.0, min_height=0.1)
+    assert len(strokes) == 1
+    assert len(strokes[0]) == 2 and not strokes[0].closed
+
+
+def test_width_follows_a_narrowing_profile():
+    """Size Follows Strength: the brush narrows with the profile height; the
+    per-vertex widths match within 10 %."""
+    amp = lambda col, row: 1.0 - 0.6 * col / 127.0  # noqa: E731  (1 -> 0.4 along x)
+    p = ridge_field(128, [(0.0, (64.0, 64.3), amp)], sigma=2.0)
+    spec = LayerSpec(kind="ridge", size=6.0, scale_with_height=True, height_scale=1.0,
+                     threshold=0.05)
+    strokes = trace.trace_profiles(p, min_height=0.05,
+                                   attributes=lambda idx: trace.brush_attributes(spec, p, idx))
+    assert len(strokes) == 1
+    s = strokes[0]
+    assert len(s) >= 2 and s.points[:, 0].min() < 6 and s.points[:, 0].max() > 122
+    # the brush's width along the line: 6 px x the profile height of the pixel
+    # nearest the skeleton in each column (what the raster layer draws)
+    cols = np.arange(8, 120)
+    rows = np.argmin(np.where(p.valid, np.abs(p.offset), np.inf)[:, cols], axis=0)
+    brush = 6.0 * np.clip(p.height[rows, cols], 0, 1)
+    i = np.argsort(s.points[:, 0])
+    w = np.interp(cols + 0.5, s.points[i, 0], s.width[i])    # the stroke's width there
+    assert np.all(np.abs(w - brush) <= 0.1 * brush)
+    assert brush[0] > 1.8 * brush[-1]                        # it does narrow
+    # and the profile follows the analytic amplitude 1 -> 0.4 (the cubic fit of a
+    # Gaussian peak sits a little under it)
+    assert np.all(np.abs(brush / (6.0 * (1 - 0.6 * cols / 127.0)) - 0.93) < 0.07)
+
+
+def test_pencil_opacity_and_ramp_colour_are_carried():
+    amp = lambda col, row: 0.2 + 0.8 * col / 127.0  # noqa: E731
+    p = ridge_field(128, [(0.0, (64.0, 64.3), amp)], sigma=2.0)
+    spec = LayerSpec(kind="ridge", mode="pencil", size=3.0, height_scale=1.0, threshold=0.1,
+                     color_source="RAMP", ramp_low=(1.0, 0.0, 0.0), ramp_high=(0.0, 0.0, 1.0))
+    s, = trace.trace_profiles(p, min_height=0.1,
+                              attributes=lambda idx: trace.brush_attributes(spec, p, idx))
+    i = np.argsort(s.points[:, 0])
+    lo, hi = i[0], i[-1]
+    assert s.opacity[lo] < 0.4 and s.opacity[hi] > 0.8           # lambda = height / scale
+    assert s.color[lo, 0] > 0.7 and s.color[hi, 2] > 0.85        # weak red -> strong blue
+    assert np.all(s.width == np.float32(3.0))
+
+
+# ---------------------------------------------------------------------------
+# SVG
+
+
+def _svg_tree(text):
+    root = ET.fromstring(text.encode("utf-8"))
+    assert root.tag == "{http://www.w3.org/2000/svg}svg"
+    assert root.get("version") == "1.1"
+    assert not [e for e in root.iter() if e.tag.endswith("script")]
+    assert "<style" not in text and "javascript" not in text.lower()
+    return root
+
+
+@pytest.mark.parametrize("style", svg.STYLES)
+def test_svg_parses_has_the_viewbox_and_matches_the_raster_in_chromium(tmp_path, style):
+    if find_chromium() is None:
+        pytest.fail("headless Chromium is needed to rasterise the SVG and was not found on PATH: "
+                    "tools/setup_envs.sh installs the Debian package 'chromium'")
+    p, c = wavy_profiles(161)
+    H, W = p.offset.shape
+    ras = brushes.render(p, "ink", size=3.0)
+    layer = trace.LayerStrokes("Rings", (W, H), trace.trace_profiles(p, width=3.0))
+    text = svg.document([layer], (W, H), style=style)
+    root = _svg_tree(text)
+    assert root.get("viewBox") == "0 0 %d %d" % (W, H)
+    assert root.get("width") == "%dpx" % W and root.get("height") == "%dpx" % H
+    groups = root.findall("{http://www.w3.org/2000/svg}g")
+    assert len(groups) == 1 and len(groups[0]) >= 3
+    path = tmp_path / "rings.svg"
+    svg.write(path, text)
+    img = rasterise(path, W, H)
+    ink = (1 - img.mean(axis=2)) > 0.5
+    ref = ras[..., 3] > 0.5
+    assert ref.sum() > 2000
+    assert iou(ink, ref) >= 0.85
+    # an SVG drawn one pixel off would not match: the viewBox is the pixel grid
+    assert iou(np.roll(ink, 2, axis=1), ref) < iou(ink, ref) - 0.2
+
+
+def test_svg_of_several_layers_groups_and_colours():
+    p, c = wavy_profiles(81)
+    H, W = p.offset.shape
+    red = trace.LayerStrokes("Ridges", (W, H), trace.trace_profiles(p, width=2.0, color=(1, 0, 0)),
+                             opacity=0.5)
+    pale = trace.LayerStrokes("Ridges", (W, H), trace.trace_profiles(p, width=4.0, opacity=0.25))
+    text = svg.document([red, pale], (W, H), paper=(1.0, 1.0, 0.9), title="frame 1 <lines>")
+    root = _svg_tree(text)
+    ns = "{http://www.w3.org/2000/svg}"
+    g = root.findall(ns + "g")
+    assert [x.get("id") for x in g] == ["lines_Ridges", "lines_Ridges_2"]
+    assert g[0].get("opacity") == "0.5"
+    assert {e.get("stroke") for e in g[0]} == {"#ff0000"}
+    assert {e.get("stroke-opacity") for e in g[1]} == {"0.25"}
+    assert {e.get("stroke-width") for e in g[1]} == {"4"}
+    assert root.find(ns + "rect").get("fill") == "#ffffe6"
+    assert root.find(ns + "title").text == "frame 1 <lines>"
+
+
+def test_variable_width_strokes_split_into_runs_in_stroke_style():
+    amp = lambda col, row: 1.0 - 0.6 * col / 127.0  # noqa: E731
+    p = ridge_field(128, [(0.0, (64.0, 64.3), amp)], sigma=2.0)
+    spec = LayerSpec(kind="ridge", size=6.0, scale_with_height=True, height_scale=1.0)
+    layer = trace.LayerStrokes("W", (128, 128), trace.trace_profiles(
+        p, min_height=0.05, attributes=lambda idx: trace.brush_attributes(spec, p, idx)))
+    root = _svg_tree(svg.document([layer], (128, 128)))
+    widths = sorted(float(e.get("stroke-width")) for e in root.iter("{http://www.w3.org/2000/svg}path"))
+    assert len(widths) >= 4 and widths[-1] > 1.5 * widths[0]
+    outline = _svg_tree(svg.document([layer], (128, 128), style="outline"))
+    assert len(list(outline.iter("{http://www.w3.org/2000/svg}path"))) == 1
+
+
+# ---------------------------------------------------------------------------
+# bad input and empty frames
+
+
+def test_a_frame_without_lines_gives_no_strokes_and_an_empty_valid_svg(tmp_path):
+    depth = np.full((40, 60), 3.0, np.float32)          # a flat wall: no contour
+    layer = trace.trace_layer(LayerSpec(kind="contour"), FrameInputs(depth=depth))
+    assert layer.strokes == [] and layer.size == (60, 40)
+    text = svg.document([layer], layer.size)
+    root = _svg_tree(text)
+    assert root.get("viewBox") == "0 0 60 40"
+    assert len(root.findall("{http://www.w3.org/2000/svg}g")) == 1
+    assert not list(root.iter("{http://www.w3.org/2000/svg}path"))
+    assert svg.document([], (60, 40)).count("<g") == 0
+    empty = trace.trace_profiles(lines.extract_profiles(np.zeros((8, 8), np.float32),
+                                                        np.zeros((8, 8, 2), np.float32)))
+    assert empty == []
+
+
+def test_bad_input_is_refused_by_name_and_files_are_kept(tmp_path):
+    layer = trace.LayerStrokes("A", (10, 10), [])
+    with pytest.raises(ValueError, match="10x10 frame, not 20x10"):
+        svg.document([layer], (20, 10))
+    with pytest.raises(ValueError, match="at least 1x1"):
+        svg.document([], (0, 10))
+    with pytest.raises(ValueError, match="style"):
+        svg.layer_group(layer, style="dashed")
+    with pytest.raises(ValueError, match="tolerance"):
+        trace.trace_profiles(wavy_profiles(33)[0], settings=trace.TraceSettings(tolerance=-1))
+    with pytest.raises(ValueError, match="needs depth|depth pass"):
+        trace.trace_layer(LayerSpec(kind="contour"), FrameInputs(luminance=np.zeros((8, 8))))
+    f = tmp_path / "mine.svg"
+    f.write_text("the user's file")
+    with pytest.raises(FileExistsError):
+        svg.write(f, svg.document([], (4, 4)))
+    assert f.read_text() == "the user's file"
+    svg.write(f, svg.document([], (4, 4)), overwrite=True)
+    assert f.read_text().startswith("<?xml")
+    assert not [x for x in tmp_path.iterdir() if x.name.startswith(".tmp-")]
+
+
+def test_trace_layer_uses_the_raster_layers_profiles():
+    """The strokes come from the very profiles the raster layer draws
+    (line_layers.profiles_of): a speck the hysteresis drops is not traced."""
+    n = 96
+    row, col = np.mgrid[0:n, 0:n].astype(np.float64)
+    depth = np.full((n, n), np.inf)
+    depth[np.hypot(row - 45.2, col - 44.7) < 25.3] = 5.0   # a disk in front of the sky: a loop
+    depth[np.hypot(row - 84.6, col - 84.4) < 4.5] = 5.0    # a small object: a speck
+    spec = LayerSpec(kind="contour", size=2.0, min_length=30.0)
+    inp = FrameInputs(depth=depth.astype(np.float32))
+    layer = trace.trace_layer(spec, inp)
+    p = profiles_of(spec, inp)
+    assert len(layer.strokes) == 1 and layer.strokes[0].closed
+    pts = layer.strokes[0].points
+    assert pts[:, 0].min() > 17 and pts[:, 0].max() < 73
+    assert not p.valid[80:, 80:].any()
+    speckless = LayerSpec(kind="contour", size=2.0, min_length=0.0, strong=0.0)
+    assert len(trace.trace_layer(speckless, inp).strokes) >= 2     # the speck is a line now
