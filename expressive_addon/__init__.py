@@ -30,6 +30,8 @@ def _unregister_at_exit():
 
 def register():
     import atexit
+    if _registered:             # registered already (by Blender, or by a script): once is enough
+        return
     for mod in _modules():
         mod.register()
     if not _registered:
@@ -38,7 +40,12 @@ def register():
 
 
 def unregister():
+    """Take everything out again; a no-op when not registered. Blender disables add-ons at
+    exit after the at-exit hook may already have unregistered (the bpy module), so this is
+    called twice there: the second call must not unregister classes a second time."""
     import atexit
+    if not _registered:
+        return
     for mod in reversed(_modules()):
         mod.unregister()
     _registered.clear()

@@ -176,8 +176,16 @@ COMPOSITOR_OUTPUT = 'NodeGroupOutput' if IS_5 else 'CompositorNodeComposite'
 
 
 def compositor_output(tree):
-    """The compositor tree's output node, or None."""
-    return next((n for n in tree.nodes if n.bl_idname == COMPOSITOR_OUTPUT), None)
+    """The output node the compositor renders into, or None: the active one where a tree has
+    several (5.x: ``is_active_output``; 4.5 does not expose the flag, so the active node of
+    the tree when it is a Composite node, else the first, which 4.5 makes active by default)."""
+    outs = [n for n in tree.nodes if n.bl_idname == COMPOSITOR_OUTPUT]
+    if IS_5:
+        return next((n for n in outs if n.is_active_output), outs[0] if outs else None)
+    active = tree.nodes.active
+    if active is not None and active in outs:
+        return active
+    return outs[0] if outs else None
 
 
 def add_compositor_output(tree):

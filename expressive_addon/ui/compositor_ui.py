@@ -26,7 +26,6 @@ class EXPRESSIVE_OT_setup_compositing(bpy.types.Operator):
         except setup.SetupError as exc:
             self.report({'ERROR'}, str(exc))
             return {'CANCELLED'}
-        live._last.pop(scene.as_pointer(), None)
         for w in res["warnings"]:
             self.report({'WARNING'}, w)
         self.report({'INFO'}, "Expressive compositing: descriptor and %d line node(s) in %s%s" % (
@@ -47,7 +46,11 @@ class EXPRESSIVE_OT_remove_compositing(bpy.types.Operator):
         return context.scene is not None and setup.is_set_up(context.scene)
 
     def execute(self, context):
-        setup.remove(context.scene)
+        try:
+            setup.remove(context.scene)
+        except setup.SetupError as exc:
+            self.report({'ERROR'}, str(exc))
+            return {'CANCELLED'}
         self.report({'INFO'}, "Expressive nodes removed from the compositor")
         return {'FINISHED'}
 
@@ -66,9 +69,18 @@ class EXPRESSIVE_PT_compositing(_RenderPanel, bpy.types.Panel):
             col.label(text="Lines and descriptor render inside every frame", icon='CHECKMARK')
         else:
             col.label(text="Render the lines inside Blender's own frames:", icon='NODE_COMPOSITING')
-        for level, msg in setup.check(scene):
+        problems = setup.check(scene)
+        err = live.last_error(scene)
+        if err:
+            problems.append(('ERROR', "The last update of the Expressive nodes failed (tried again "
+                                      "at the next change): " + err))
+        for level, msg in problems:
             col.label(text=msg if len(msg) < 90 else msg[:87] + "...",
                       icon='ERROR' if level == 'ERROR' else 'INFO')
+        others = setup.sharing(scene)
+        if others:              # a 5.x tree used by several scenes: one of them drives it
+            col.label(text="Tree shared with %s: only the scene that set it up drives its "
+                           "Expressive nodes" % ", ".join(repr(o.name) for o in others), icon='INFO')
         st = scene.expressive
         box = layout.column()
         box.use_property_split = True
@@ -81,7 +93,8 @@ class EXPRESSIVE_PT_compositing(_RenderPanel, bpy.types.Panel):
         if on:
             row.operator(EXPRESSIVE_OT_remove_compositing.bl_idname, text="", icon='X')
         if not groups.lines_supported():
-            layout.label(text="Blender 4.5: compositor lines need 5.x (descriptor only)", icon='INFO')
+            layout.label(text="Blender %s: compositor lines need 5.x (descriptor only)"
+                         % bpy.app.version_string, icon='INFO')
 
 
 CLASSES = (EXPRESSIVE_OT_setup_compositing, EXPRESSIVE_OT_remove_compositing,

@@ -65,6 +65,14 @@ def _user_tree(sc):
     return tree, out
 
 
+def _feeder(sock):
+    """The node that feeds input ``sock``, through reroutes."""
+    node = sock.links[0].from_node if sock.links else None
+    while node is not None and node.bl_idname == 'NodeReroute':
+        node = node.inputs[0].links[0].from_node if node.inputs[0].links else None
+    return node
+
+
 def _links(tree):
     return {(l.from_node.name, l.from_socket.identifier, l.to_node.name, l.to_socket.identifier)
             for l in tree.links}
@@ -89,9 +97,9 @@ def test_user_tree_keeps_every_node_and_link_after_two_setups():
     if groups.lines_supported():
         assert len(lines) == 1
         assert lines[0].inputs["Image"].links[0].from_node.name == "My Balance"
-        assert out.inputs[0].links[0].from_node == lines[0]
+        assert _feeder(out.inputs[0]) == lines[0]
     else:
-        assert not lines and out.inputs[0].links[0].from_node.name == "My Balance"
+        assert not lines and _feeder(out.inputs[0]).name == "My Balance"
     # taking them out gives back the user's tree exactly
     setup.remove(sc)
     assert {n.name: n.bl_idname for n in tree.nodes} == nodes_before

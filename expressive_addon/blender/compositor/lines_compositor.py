@@ -47,13 +47,27 @@ def ensure_group():
     return g
 
 
+def _stored_path(path):
+    """``path`` as a saved .blend should hold it: relative to the file (``//``), so the project
+    folder can move or go to a farm; absolute while the file is unsaved or on another drive."""
+    if not bpy.data.filepath:
+        return path
+    try:
+        return bpy.path.relpath(path)
+    except ValueError:              # another drive (Windows): no relative form
+        return path
+
+
 def _sequence_image(path, name):
     for img in bpy.data.images:
-        if img.source == 'SEQUENCE' and bpy.path.abspath(img.filepath) == path:
+        if img.source == 'SEQUENCE' and os.path.normpath(bpy.path.abspath(img.filepath)) == \
+                os.path.normpath(path):
+            if img.filepath != _stored_path(path):
+                img.filepath = _stored_path(path)
             return img
     img = bpy.data.images.new(name, 8, 8, alpha=True)
     img.source = 'SEQUENCE'
-    img.filepath = path
+    img.filepath = _stored_path(path)
     return img
 
 

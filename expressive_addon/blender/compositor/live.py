@@ -1,11 +1,22 @@
 """Keep the compositor nodes in step with the panel while the add-on runs.
 
 A ``depsgraph_update_post`` handler, and a half-second timer for the edits
-that do not reach the depsgraph, compare a signature of the settings
-that the nodes hold (descriptor settings, line layers, render height) with
-the one it last wrote, and calls :func:`setup.sync` when it changed: the
-panel and the presets stay the one source of truth, and the .blend always
-holds node values that render without the add-on.
+that do not reach the depsgraph, compare the signature of the settings that
+the nodes hold (:func:`setup.signature`: descriptor settings, line layers,
+render height) with the one written into the tree at the last sync, and call
+:func:`setup.sync` when they differ: the panel and the presets stay the one
+source of truth, and the .blend always holds node values that render without
+the add-on.
+
+- The signature is stored on the compositor tree, beside the node values it
+  describes, so memfile undo and redo restore both together: after an undo
+  the next panel change is always compared with what the nodes really hold.
+- It is stored only after a sync succeeds: a failed sync is tried again at
+  the next check, and its message is kept for the panel (:func:`last_error`),
+  printed once.
+- Nothing is synced while Blender renders, nor in background mode
+  (``blender -b`` workers render the node values saved in the file; scripts
+  call :func:`setup.sync` themselves).
 """
 
 import bpy
@@ -14,48 +25,58 @@ from .. import compat
 from ..pipeline import handlers
 from . import setup
 
-_LAYER_FIELDS = ("enabled", "kind", "iterations", "relative_scale", "samples", "size", "threshold",
-                 "height_scale", "color_source", "color", "ramp_low", "ramp_high", "opacity", "mode",
-                 "pencil_sigma", "paper", "interruptions", "noise_scale", "seed")
-_last = {}
+#: ``{scene name: message}`` of the last failed sync (cleared by a sync that succeeds).
+_errors = {}
 
 
 def signature(scene):
-    st = scene.expressive
-    parts = [st.foreshortening, st.iterations, st.descriptor_scale, scene.render.resolution_y,
-             st.importance_mode, st.focus_distance, st.focus_falloff,
-             st.importance_image.name if st.importance_image else None,
-             st.deferred_style, sorted(setup.deferred_values(st).items())]
-    for l in st.line_layers:
-        parts.append(tuple(tuple(v) if hasattr(v, "__len__") and not isinstance(v, str) else v
-                           for v in (getattr(l, f) for f in _LAYER_FIELDS)))
-    return repr(parts)
+    return setup.signature(scene)
+
+
+def last_error(scene):
+    """The message of ``scene``'s last failed sync, or None."""
+    return _errors.get(scene.name)
 
 
 def refresh(scene):
-    """Sync ``scene``'s nodes if its settings changed since the last sync."""
-    if not setup.is_set_up(scene) or compat.compositor_tree(scene) is None:
+    """Sync ``scene``'s nodes if its settings changed since the last sync. Returns whether it
+    synced; raises what the sync raised (the handlers catch it)."""
+    if not setup.is_set_up(scene):
         return False
-    sig = signature(scene)
-    key = scene.as_pointer()
-    if _last.get(key) == sig:
+    tree = compat.compositor_tree(scene)
+    if tree is None or setup.driver(tree) != scene:
         return False
-    _last[key] = sig
+    if tree.get(setup.SIGNATURE_KEY) == setup.signature(scene):
+        return False
     setup.sync(scene)
+    _errors.pop(scene.name, None)
     return True
+
+
+def _busy():
+    return bpy.app.is_job_running('RENDER')
+
+
+def _refresh_reported(scene):
+    try:
+        refresh(scene)
+    except Exception as exc:  # never raise into Blender's update loop; retried next time
+        msg = "%s: %s" % (type(exc).__name__, exc)
+        if _errors.get(scene.name) != msg:
+            print("Expressive: compositor nodes of scene %r not updated (tried again at the next "
+                  "change): %s" % (scene.name, msg))
+        _errors[scene.name] = msg
 
 
 @bpy.app.handlers.persistent
 def _on_depsgraph(scene, *_args):
-    try:
-        refresh(scene)
-    except Exception as exc:  # never raise into Blender's update loop
-        print("Expressive: compositor nodes not updated: %s" % exc)
+    if not _busy():
+        _refresh_reported(scene)
 
 
 @bpy.app.handlers.persistent
 def _on_load(*_args):
-    _last.clear()
+    _errors.clear()
 
 
 HANDLERS = (("depsgraph_update_post", _on_depsgraph), ("load_post", _on_load))
@@ -63,15 +84,15 @@ TIMER_S = 0.5
 
 
 def _tick():
-    try:
+    if not _busy():
         for scene in bpy.data.scenes:
-            refresh(scene)
-    except Exception as exc:  # never raise into Blender's event loop
-        print("Expressive: compositor nodes not updated: %s" % exc)
+            _refresh_reported(scene)
     return TIMER_S
 
 
 def register():
+    if bpy.app.background:
+        return                  # render workers and scripts: the saved node values, no edits
     handlers.install(HANDLERS)
     if not bpy.app.timers.is_registered(_tick):
         bpy.app.timers.register(_tick, first_interval=TIMER_S, persistent=True)
@@ -81,4 +102,4 @@ def unregister():
     handlers.remove(HANDLERS)
     if bpy.app.timers.is_registered(_tick):
         bpy.app.timers.unregister(_tick)
-    _last.clear()
+    _errors.clear()

@@ -124,8 +124,12 @@ def check(scene, passes=True):
         out.append(('WARNING', "Render Region is on: the compositor sees only the region, so "
                                "lines are cut at its edge and the scale follows its height. "
                                "Turn Render Region off for final frames"))
+    tree = compat.compositor_tree(scene)
+    why = _linked(scene, tree)
+    if why:
+        out.append(('ERROR', why))
     if passes and is_set_up(scene):
-        vl = render_layer(scene)
+        vl = read_layer(scene)
         missing = [name for name, on in (("Normal", vl.use_pass_normal), ("Z (Depth)", vl.use_pass_z))
                    if not on]
         if missing:
@@ -143,7 +147,7 @@ def check(scene, passes=True):
                                "no bilinear read); use the %s material" % (
                                    bpy.app.version_string, label, label)))
     if passes and is_set_up(scene) and st.deferred_style in PASS_STYLES:
-        vl = render_layer(scene)
+        vl = read_layer(scene)
         off = [name for flag, name, _ in LIGHT_PASSES if flag in REQUIRED_LIGHT_PASSES
                and not getattr(vl, flag)]
         if off:
@@ -176,6 +180,47 @@ def check(scene, passes=True):
     if st.importance_mode == 'IMAGE' and st.importance_image is None:
         out.append(('WARNING', "Importance is Image but no image is chosen: every pixel is "
                                "diffused fully"))
+    img = st.importance_image if st.importance_mode == 'IMAGE' else None
+    if img is not None and img.packed_file is None:
+        if img.source == 'GENERATED':
+            out.append(('WARNING', "The importance image %r is not packed: a generated image is "
+                                   "not saved with the .blend, so the saved file renders with no "
+                                   "importance. Pack it (Image > Pack)" % img.name))
+        else:
+            out.append(('WARNING', "The importance image %r is not packed into the .blend (%s): a "
+                                   "render machine without that file renders with no importance. "
+                                   "Pack it (File > External Data > Pack Resources)"
+                        % (img.name, img.filepath)))
+    out.extend(tree_problems(scene, tree))
+    return out
+
+
+def tree_problems(scene, tree):
+    """``[(level, message)]`` about the compositor tree of a set-up scene: shared with a
+    scene that drives it, copies of our nodes, a chain that does not reach the output."""
+    if tree is None or not is_set_up(scene):
+        return []
+    out = []
+    other = driver(tree)
+    if other is not None and other != scene:
+        out.append(('WARNING', "The compositor tree %r is shared with scene %r, whose panel drives "
+                               "its Expressive nodes: this scene renders with %r's settings, and "
+                               "changes here do not reach the nodes. Give this scene its own tree "
+                               "to set it up apart" % (tree.name, other.name, other.name)))
+        return out
+    n = len(copies(tree))
+    if n:
+        out.append(('WARNING', "%d cop%s of Expressive nodes (Shift+D) %s yours: the panel does not "
+                               "drive %s, and set-up never reuses or removes %s"
+                    % (n, "y" if n == 1 else "ies", "is" if n == 1 else "are",
+                       "it" if n == 1 else "them", "it" if n == 1 else "them")))
+    anchor = next(iter(_ours(tree, "chain_out")), None)
+    res = compat.compositor_output(tree)
+    if anchor is not None and res is not None and anchor not in _upstream(res):
+        out.append(('WARNING', "The Expressive nodes do not reach the compositor's active output "
+                               "%r: the render shows no lines. Link the Expressive reroute into "
+                               "it, or run Set Up Expressive Compositing on a tree whose output "
+                               "is free" % res.name))
     return out
 
 
@@ -256,15 +301,57 @@ def layer_values(scene, layer):
 # the tree
 
 
+#: Tree property: the names of the nodes this add-on made in the tree. A node is ours when it
+#: carries :data:`NODE_KEY` *and* its name is listed: a copy of one of ours (Shift+D copies the
+#: custom properties, not the name) is the user's node, never reused, rewired or removed.
+NODES_KEY = "expressive_compositing_nodes"
+#: Tree property: the scene whose panel drives the tree's Expressive nodes (a 5.x compositor
+#: tree is an ID that several scenes can use; one of them drives it, see :func:`driver`).
+OWNER_KEY = "expressive_compositing_scene"
+#: Tree property: the settings signature (:func:`signature`) last written into the nodes. It
+#: lives with the nodes, so undo, which restores both, never leaves them out of step.
+SIGNATURE_KEY = "expressive_compositing_signature"
+#: Scene property: what set-up turned on, so that :func:`remove` turns it off again.
+CHANGED_KEY = "expressive_compositing_changed"
+
+
+def _names(tree):
+    names = tree.get(NODES_KEY)
+    if names is None:               # a tree set up before nodes were listed: adopt them once
+        return {n.name for n in tree.nodes if n.get(NODE_KEY)}
+    return set(names)
+
+
 def _ours(tree, role=None):
-    return [n for n in tree.nodes if n.get(NODE_KEY) and (role is None or n.get(NODE_KEY) == role)]
+    names = _names(tree)
+    return [n for n in tree.nodes if n.get(NODE_KEY) and n.name in names
+            and (role is None or n.get(NODE_KEY) == role)]
+
+
+def copies(tree):
+    """Nodes that carry our key but are not ours: the user's copies (Shift+D) of our nodes."""
+    names = _names(tree)
+    return [n for n in tree.nodes if n.get(NODE_KEY) and n.name not in names]
+
+
+def _new(tree, idname, role):
+    """A new node of ours in ``tree``, listed under its (unique) name."""
+    node = tree.nodes.new(idname)
+    node[NODE_KEY] = role
+    tree[NODES_KEY] = sorted(_names(tree) | {node.name})
+    return node
+
+
+def _remove_node(tree, node):
+    name = node.name
+    tree.nodes.remove(node)
+    tree[NODES_KEY] = sorted(_names(tree) - {name})
 
 
 def _frame(tree):
     fr = next((n for n in _ours(tree, "frame")), None)
     if fr is None:
-        fr = tree.nodes.new('NodeFrame')
-        fr[NODE_KEY] = "frame"
+        fr = _new(tree, 'NodeFrame', "frame")
         fr.label = FRAME_LABEL + " (made by Set Up Expressive Compositing; edit the layers in the Expressive panel)"
         fr.label_size = 14
     return fr
@@ -282,27 +369,87 @@ def _set_inputs(node, values):
             sock.default_value = v
 
 
-def _render_layers(tree, scene, out):
-    """The Render Layers node that feeds the output (the user's), else any, else a new one of ours."""
-    upstream = set()
-    todo = [out] if out is not None else []
+def _upstream(node):
+    """Every node that feeds ``node``, directly or not."""
+    seen, todo = set(), [node] if node is not None else []
     while todo:
         n = todo.pop()
         for s in n.inputs:
             for link in s.links:
-                if link.from_node not in upstream:
-                    upstream.add(link.from_node)
+                if link.from_node not in seen:
+                    seen.add(link.from_node)
                     todo.append(link.from_node)
-    rls = [n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers']
-    for n in rls:
-        if n in upstream:
+    return seen
+
+
+def _downstream(nodes):
+    """Every node fed, directly or not, by one of ``nodes`` (``nodes`` included)."""
+    seen, todo = set(nodes), list(nodes)
+    while todo:
+        n = todo.pop()
+        for s in n.outputs:
+            for link in s.links:
+                if link.to_node not in seen:
+                    seen.add(link.to_node)
+                    todo.append(link.to_node)
+    return seen
+
+
+def _find_render_layers(tree, out):
+    """The Render Layers node our nodes read: the one linked into our descriptor, else the
+    one that feeds the output (the user's), else any; None if the tree has none."""
+    dnode = next(iter(_ours(tree, "descriptor")), None)
+    if dnode is not None and dnode.inputs["Normal"].links:
+        n = dnode.inputs["Normal"].links[0].from_node
+        if n.bl_idname == 'CompositorNodeRLayers':
             return n
-    if rls:
-        return rls[0]
-    rl = tree.nodes.new('CompositorNodeRLayers')
-    rl[NODE_KEY] = "render_layers"
-    rl.location = (-600, 300)
+    upstream = _upstream(out)
+    rls = [n for n in tree.nodes if n.bl_idname == 'CompositorNodeRLayers']
+    return next((n for n in rls if n in upstream), rls[0] if rls else None)
+
+
+def _render_layers(tree, scene, out):
+    """The Render Layers node our nodes read (see :func:`_find_render_layers`), or a new one of ours."""
+    rl = _find_render_layers(tree, out)
+    if rl is None:
+        rl = _new(tree, 'CompositorNodeRLayers', "render_layers")
+        rl.location = (-600, 300)
     return rl
+
+
+def read_layer(scene, rl=None):
+    """The view layer whose passes our nodes read: that of their Render Layers node (which
+    may be any view layer, of any scene: a foreground/background comp), else
+    :func:`render_layer`."""
+    if rl is None:
+        tree = compat.compositor_tree(scene)
+        out = compat.compositor_output(tree) if tree is not None else None
+        rl = _find_render_layers(tree, out) if tree is not None else None
+    if rl is not None:
+        src = rl.scene or scene
+        vl = src.view_layers.get(rl.layer)
+        if vl is not None:
+            return vl
+        return render_layer(src)
+    return render_layer(scene)
+
+
+def _enable_pass(scene, vl, flag):
+    """Turn the pass ``flag`` of view layer ``vl`` on, noting it on ``scene`` for :func:`remove`."""
+    if not hasattr(vl, flag) or getattr(vl, flag):
+        return
+    setattr(vl, flag, True)
+    _note(scene, "passes", [vl.id_data.name, vl.name, flag])
+
+
+def _note(scene, kind, item):
+    changed = scene.get(CHANGED_KEY)
+    changed = changed.to_dict() if changed is not None else {}
+    items = [list(i) for i in changed.get(kind, [])]
+    if list(item) not in items:
+        items.append(list(item))
+    changed[kind] = items
+    scene[CHANGED_KEY] = changed
 
 
 def _output(tree):
@@ -310,28 +457,75 @@ def _output(tree):
     if out is None:
         out = compat.add_compositor_output(tree)
         out[NODE_KEY] = "output"
+        tree[NODES_KEY] = sorted(_names(tree) | {out.name})
     return out
+
+
+def driver(tree):
+    """The scene that drives ``tree``'s Expressive nodes: the one that set it up, while it
+    still uses the tree and is set up; None when no scene does."""
+    owner = tree.get(OWNER_KEY)
+    if isinstance(owner, bpy.types.Scene) and is_set_up(owner) and compat.compositor_tree(owner) == tree:
+        return owner
+    return None
+
+
+def sharing(scene):
+    """The other scenes that use ``scene``'s compositor tree (5.x: a tree is an ID)."""
+    tree = compat.compositor_tree(scene)
+    if tree is None:
+        return []
+    return [s for s in bpy.data.scenes if s != scene and compat.compositor_tree(s) == tree]
+
+
+def _linked(scene, tree):
+    """Why ``scene`` (or its tree) cannot be edited here, or None."""
+    for what, idb in (("scene", scene), ("compositor tree", tree)):
+        if idb is not None and idb.library is not None:
+            return ("The %s %r is linked from %s: it can only be changed in that file. Set it up "
+                    "there, or make it local first (Outliner > Blender File > right-click > Make Local)"
+                    % (what, idb.name, idb.library.filepath))
+    return None
 
 
 def setup(scene):
     """Set the scene up (see the module docstring). Returns a dict: ``tree``,
     ``descriptor`` (node), ``lines`` (nodes), ``created`` (whether the tree is
     new), ``views`` (3D views whose viewport compositor was turned on) and
-    ``warnings``. Raises :class:`SetupError` on a scene that cannot work."""
+    ``warnings``. Raises :class:`SetupError` on a scene that cannot work, before
+    anything is changed."""
     errors = [m for level, m in check(scene, passes=False) if level == 'ERROR']
+    tree = compat.compositor_tree(scene)
+    why = _linked(scene, tree)
+    if why:
+        errors.insert(0, why)
+    if tree is not None:
+        other = driver(tree)
+        if other is not None and other != scene:
+            errors.insert(0, "This scene's compositor tree %r is also used by scene %r, whose panel "
+                             "drives its Expressive nodes (one scene drives a tree, so neither "
+                             "overwrites the other's settings). Set up from scene %r, or give this "
+                             "scene a compositor tree of its own (Compositor > New)"
+                             % (tree.name, other.name, other.name))
     if errors:
         raise SetupError(errors[0])
-    vl = render_layer(scene)
-    vl.use_pass_normal = True
-    vl.use_pass_z = True
     tree, out, created = compat.ensure_compositor_tree(scene)
     if out is None:
         out = _output(tree)
-    scene[SCENE_KEY] = 1
     rl = _render_layers(tree, scene, out)
-    result = sync(scene, tree=tree, out=out, rl=rl)
+    vl = read_layer(scene, rl)
+    why = _linked(vl.id_data, None)
+    if why:
+        raise SetupError("Render Layers %r reads view layer %r of another scene: %s"
+                         % (rl.name, vl.name, why))
+    _enable_pass(scene, vl, "use_pass_normal")
+    _enable_pass(scene, vl, "use_pass_z")
+    result = _sync(scene, tree, out, rl)
+    tree[OWNER_KEY] = scene
+    scene[SCENE_KEY] = 1            # set up only once the nodes are all in
+    tree[SIGNATURE_KEY] = signature(scene)
     result["created"] = created
-    result["views"] = enable_viewport_compositor()
+    result["views"] = enable_viewport_compositor(scene)
     result["warnings"] = [m for level, m in check(scene) if level == 'WARNING']
     return result
 
@@ -340,21 +534,110 @@ def sync(scene, tree=None, out=None, rl=None):
     """Write the panel's settings into our nodes (adding, rebuilding or
     removing our own nodes as the layers require). Cheap when nothing
     changed. Returns ``{"tree", "descriptor", "lines"}``, or None when the
-    scene is not set up."""
+    scene is not set up, its tree is linked, or another scene drives it."""
     if not is_set_up(scene):
         return None
     tree = tree or compat.compositor_tree(scene)
-    if tree is None:
+    if tree is None or tree.library is not None or scene.library is not None:
+        return None
+    if driver(tree) != scene:
         return None
     out = out or _output(tree)
     rl = rl or _render_layers(tree, scene, out)
+    result = _sync(scene, tree, out, rl)
+    tree[SIGNATURE_KEY] = signature(scene)
+    return result
+
+
+def signature(scene):
+    """What the nodes hold of ``scene``'s settings (descriptor, importance, deferred style,
+    line layers, render height), as a string: equal signatures, equal node values."""
+    st = scene.expressive
+    parts = [st.foreshortening, st.iterations, st.descriptor_scale, scene.render.resolution_y,
+             st.importance_mode, st.focus_distance, st.focus_falloff,
+             st.importance_image.name if st.importance_image else None,
+             st.deferred_style, sorted(deferred_values(st).items())]
+    for l in st.line_layers:
+        parts.append(tuple(tuple(v) if hasattr(v, "__len__") and not isinstance(v, str) else v
+                           for v in (getattr(l, f) for f in LAYER_FIELDS)))
+    return repr(parts)
+
+
+#: The line layer settings the nodes hold (the signature reads them).
+LAYER_FIELDS = ("enabled", "kind", "iterations", "relative_scale", "samples", "size", "threshold",
+                "height_scale", "color_source", "color", "ramp_low", "ramp_high", "opacity", "mode",
+                "pencil_sigma", "paper", "interruptions", "noise_scale", "seed")
+
+
+def _chain(tree):
+    """Our chain before the output, in order: the deferred node, then the lines nodes."""
+    styled = next(iter(_ours(tree, "deferred")), None)
+    lines = sorted(_ours(tree, "lines"), key=lambda n: n.get("expressive_layer", 0))
+    return ([styled] if styled is not None else []) + lines
+
+
+def _chain_ends(tree, rl):
+    """``(source, exit)``: the socket our chain reads (what feeds its first node; Render Layers'
+    Image when nothing does, or when that would come from the chain itself or after it: a
+    cycle), and the chain's exit node (the last node of the chain, else its exit reroute)."""
+    chain = _chain(tree)
+    anchor = next(iter(_ours(tree, "chain_out")), None)
+    head = chain[0] if chain else anchor
+    src = None
+    if head is not None:
+        first_in = head.inputs["Image"] if head is not anchor else head.inputs[0]
+        if first_in.links:
+            src = first_in.links[0].from_socket
+    after = _downstream(chain + ([anchor] if anchor is not None else []))
+    if src is None or src.node in after:
+        src = rl.outputs["Image"] if rl is not None else None
+    return src, (chain[-1] if chain else anchor)
+
+
+def _exit_socket(node):
+    return node.outputs["Image"] if node.bl_idname != 'NodeReroute' else node.outputs[0]
+
+
+def _consumers(tree, tail, chain):
+    """The input sockets our chain's exit feeds outside the chain: the exit reroute, and the
+    user's nodes put after our chain. A sync moves them to the new exit, never bypasses them."""
+    if tail is None:
+        return []
+    return [l.to_socket for l in _exit_socket(tail).links if l.to_node not in chain]
+
+
+def _anchor(tree, out, frame, source):
+    """Our exit reroute, made at the first set-up (or in a tree set up before there was one):
+    it takes the place of the link into ``out``, or of the links out of an older chain."""
+    anchor = next(iter(_ours(tree, "chain_out")), None)
+    if anchor is not None:
+        if not anchor.outputs[0].links and not out.inputs[0].links:
+            tree.links.new(anchor.outputs[0], out.inputs[0])     # an empty output: nothing lost
+        return anchor
+    old = _chain(tree)
+    targets = [l.to_socket for l in _exit_socket(old[-1]).links] if old else [out.inputs[0]]
+    anchor = _new(tree, 'NodeReroute', "chain_out")
+    anchor.label = "Expressive"
+    anchor.location = (out.location.x - 120, out.location.y - 60)
+    feed = _exit_socket(old[-1]) if old else (out.inputs[0].links[0].from_socket
+                                              if out.inputs[0].links else source)
+    if feed is not None:
+        tree.links.new(feed, anchor.inputs[0])
+    for sock in targets:
+        tree.links.new(anchor.outputs[0], sock)
+    if not anchor.outputs[0].links and not out.inputs[0].links:
+        tree.links.new(anchor.outputs[0], out.inputs[0])
+    return anchor
+
+
+def _sync(scene, tree, out, rl):
     frame = _frame(tree)
+    anchor = _anchor(tree, out, frame, rl.outputs["Image"])
 
     steps, dvalues = descriptor_values(scene)
     dnode = next(iter(_ours(tree, "descriptor")), None)
     if dnode is None:
-        dnode = tree.nodes.new('CompositorNodeGroup')
-        dnode[NODE_KEY] = "descriptor"
+        dnode = _new(tree, 'CompositorNodeGroup', "descriptor")
         dnode.parent = frame
         dnode.location = (rl.location.x + 300, rl.location.y - 400)
     want = groups.descriptor_params(steps)
@@ -366,17 +649,14 @@ def sync(scene, tree=None, out=None, rl=None):
     _set_inputs(dnode, dvalues)
     _importance(scene, tree, frame, rl, dnode)
 
-    # the deferred style and the chain of line nodes, just before the output
-    old = sorted(_ours(tree, "lines"), key=lambda n: n.get("expressive_layer", 0))
-    styled = next(iter(_ours(tree, "deferred")), None)
-    head = styled if styled is not None else (old[0] if old else None)
-    first_in = head.inputs["Image"] if head is not None else None
-    if first_in is not None and first_in.links:
-        source = first_in.links[0].from_socket
-    elif out.inputs[0].links:
-        source = out.inputs[0].links[0].from_socket
-    else:
-        source = rl.outputs["Image"]
+    # the deferred style and the chain of line nodes, between what fed the output and our exit
+    # reroute; what the chain's exit fed (the reroute, or your nodes put after the chain) is
+    # moved to the new exit, never bypassed
+    chain = _chain(tree)
+    source, tail = _chain_ends(tree, rl)
+    consumers = _consumers(tree, tail, chain) if chain else [anchor.inputs[0]]
+    old = [n for n in chain if n.get(NODE_KEY) == "lines"]
+    styled = chain[0] if chain and chain[0].get(NODE_KEY) == "deferred" else None
     source = _deferred(scene, tree, frame, rl, dnode, styled, source, out)
     layers = ([l for l in scene.expressive.line_layers if l.enabled]
               if groups.lines_supported() else [])
@@ -384,8 +664,7 @@ def sync(scene, tree=None, out=None, rl=None):
     for i, layer in enumerate(layers):
         node = old[i] if i < len(old) else None
         if node is None:
-            node = tree.nodes.new('CompositorNodeGroup')
-            node[NODE_KEY] = "lines"
+            node = _new(tree, 'CompositorNodeGroup', "lines")
             node.parent = frame
         node["expressive_layer"] = i
         params, values = layer_values(scene, layer)
@@ -402,21 +681,19 @@ def sync(scene, tree=None, out=None, rl=None):
         _link(tree, rl.outputs["Depth"], node.inputs["Depth"])
         _link(tree, rl.outputs["Normal"], node.inputs["Normal"])
         if layer.paper > 0 or layer.interruptions > 0:
-            vl = render_layer(scene)
-            if hasattr(vl, "use_pass_position") and not vl.use_pass_position:
-                vl.use_pass_position = True
+            _enable_pass(scene, read_layer(scene, rl), "use_pass_position")
             pos = rl.outputs.get("Position")
             if pos is not None:
                 _link(tree, pos, node.inputs["Position"])
         nodes.append(node)
     for node in old[len(layers):]:          # ours only: layers removed or disabled
-        tree.nodes.remove(node)
+        _remove_node(tree, node)
     prev = source
     for node in nodes:
         _link(tree, prev, node.inputs["Image"])
         prev = node.outputs["Image"]
-    if nodes or old or styled is not None or _ours(tree, "deferred"):
-        _link(tree, prev, out.inputs[0])
+    for sock in consumers:
+        _link(tree, prev, sock)
     return {"tree": tree, "descriptor": dnode, "lines": nodes,
             "deferred": next(iter(_ours(tree, "deferred")), None)}
 
@@ -429,25 +706,23 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
     name = DEFERRED_GROUPS.get(st.deferred_style)
     if name is None:
         if node is not None:
-            tree.nodes.remove(node)
+            _remove_node(tree, node)
         return source
     if not deferred_supported(st.deferred_style):
         if node is not None:
-            tree.nodes.remove(node)
+            _remove_node(tree, node)
         return source              # 4.5's Map UV has no bilinear read: reported by check()
     if st.deferred_style in PASS_STYLES:       # the light passes it reads (also when the
-        vl = render_layer(scene)                # panel switches to it after set-up)
+        vl = read_layer(scene, rl)              # panel switches to it after set-up)
         for flag, _, _ in LIGHT_PASSES:
-            if hasattr(vl, flag) and not getattr(vl, flag):
-                setattr(vl, flag, True)
+            _enable_pass(scene, vl, flag)
     if st.deferred_style in MAP_UV_STYLES:
         from ..shading import relief_maps
         relief_maps.relief_map_image()
         relief_maps.xtoon_image()
     if node is None or node.node_tree is None or node.node_tree.get(node_builder.NAME_KEY) != name:
         if node is None:
-            node = tree.nodes.new('CompositorNodeGroup')
-            node[NODE_KEY] = "deferred"
+            node = _new(tree, 'CompositorNodeGroup', "deferred")
             node.parent = frame
         _use_group(tree, node, node_builder.ensure_group(name))
     if st.deferred_style in MAP_UV_STYLES:
@@ -495,7 +770,7 @@ def _importance(scene, tree, frame, rl, dnode):
     for n in _ours(tree):
         if n.get(NODE_KEY, "").startswith("importance") and \
                 not n.get(NODE_KEY).startswith("importance_" + mode):
-            tree.nodes.remove(n)
+            _remove_node(tree, n)
     sock = dnode.inputs["Importance"]
     if mode == 'NONE':
         for link in list(sock.links):
@@ -506,11 +781,10 @@ def _importance(scene, tree, frame, rl, dnode):
     node = next(iter(_ours(tree, role)), None)
     if node is None:
         if mode == 'DEPTH':
-            node = tree.nodes.new('CompositorNodeGroup')
+            node = _new(tree, 'CompositorNodeGroup', role)
             node.node_tree = node_builder.ensure_group(IMPORTANCE_GROUP)
         else:
-            node = tree.nodes.new('CompositorNodeImage')
-        node[NODE_KEY] = role
+            node = _new(tree, 'CompositorNodeImage', role)
         node.parent = frame
         node.location = (dnode.location.x - 250, dnode.location.y - 250)
     if mode == 'DEPTH':
@@ -523,8 +797,7 @@ def _importance(scene, tree, frame, rl, dnode):
             node.image = st.importance_image
         sep = next(iter(_ours(tree, "importance_IMAGE_red")), None)
         if sep is None:
-            sep = tree.nodes.new('CompositorNodeSeparateColor')
-            sep[NODE_KEY] = "importance_IMAGE_red"
+            sep = _new(tree, 'CompositorNodeSeparateColor', "importance_IMAGE_red")
             sep.parent = frame
             sep.location = (node.location.x + 150, node.location.y)
         _link(tree, node.outputs["Image"], sep.inputs[0])
@@ -557,35 +830,87 @@ def _link(tree, src, dst):
     tree.links.new(src, dst)
 
 
-def enable_viewport_compositor():
-    """Turn the viewport compositor on in every open 3D view (EEVEE shows the
-    lines live there). Returns how many views were changed."""
-    n = 0
+def _views():
     wm = bpy.context.window_manager
     for win in (wm.windows if wm else []):
-        for area in win.screen.areas:
+        for a, area in enumerate(win.screen.areas):
             if area.type != 'VIEW_3D':
                 continue
             for space in area.spaces:
-                if space.type == 'VIEW_3D' and space.shading.use_compositor != 'ALWAYS':
-                    space.shading.use_compositor = 'ALWAYS'
-                    n += 1
+                if space.type == 'VIEW_3D':
+                    yield "%s/%d" % (win.screen.name, a), space
+
+
+def enable_viewport_compositor(scene=None):
+    """Turn the viewport compositor on in every open 3D view (EEVEE shows the
+    lines live there), noting on ``scene`` what it was for :func:`remove`.
+    Returns how many views were changed."""
+    n = 0
+    for key, space in _views():
+        if space.shading.use_compositor != 'ALWAYS':
+            if scene is not None:
+                _note(scene, "views", [key, space.shading.use_compositor])
+            space.shading.use_compositor = 'ALWAYS'
+            n += 1
     return n
 
 
+def _pass_in_use(tree, flag):
+    """Whether a node of the user's reads the pass of ``flag`` from a Render Layers node."""
+    names = {"use_pass_normal": ("Normal",), "use_pass_z": ("Depth",),
+             "use_pass_position": ("Position",)}
+    names.update({f: (n5, n4) for f, n5, n4 in LIGHT_PASSES})
+    ours = set(_ours(tree)) if tree is not None else set()
+    for rl in (n for n in (tree.nodes if tree is not None else []) if n.bl_idname == 'CompositorNodeRLayers'):
+        for name in names.get(flag, ()):
+            sock = rl.outputs.get(name)
+            if sock is not None and any(l.to_node not in ours for l in sock.links):
+                return True
+    return False
+
+
 def remove(scene):
-    """Take our nodes out again (the user's nodes and links stay), and put the
-    link into the output back on what fed our chain."""
+    """Take our nodes out again (the user's nodes and links stay), give what our chain fed
+    (the output, your nodes after it) back what fed the chain, and turn off the passes and
+    viewport compositors that set-up turned on (a pass your own nodes read stays on).
+    Raises :class:`SetupError` for a linked scene or tree. A scene that shares a tree
+    another scene drives is only marked as not set up: the other scene's nodes stay."""
     tree = compat.compositor_tree(scene)
-    if tree is not None:
-        lines = sorted(_ours(tree, "lines"), key=lambda n: n.get("expressive_layer", 0))
-        head = next(iter(_ours(tree, "deferred")), None) or (lines[0] if lines else None)
-        out = compat.compositor_output(tree)
-        if head is not None and head.inputs["Image"].links and out is not None:
-            src = head.inputs["Image"].links[0].from_socket
-            tree.links.new(src, out.inputs[0])
+    why = _linked(scene, tree)
+    if why:
+        raise SetupError(why)
+    if tree is not None and driver(tree) in (scene, None):
+        rl = _find_render_layers(tree, compat.compositor_output(tree))
+        src, _ = _chain_ends(tree, rl)
+        chain = _chain(tree)
+        anchor = next(iter(_ours(tree, "chain_out")), None)
+        tail = chain[-1] if chain else None
+        feeds = []                          # (what the socket gets, socket)
+        if anchor is not None:              # your nodes between our chain and the reroute stay
+            got = anchor.inputs[0].links[0].from_socket if anchor.inputs[0].links else None
+            got = got if got is not None and got.node not in chain else src
+            feeds += [(got, l.to_socket) for l in anchor.outputs[0].links]
+        if tail is not None:
+            feeds += [(src, s) for s in _consumers(tree, tail, chain) if s.node != anchor]
+        for got, sock in feeds:
+            if got is not None:
+                tree.links.new(got, sock)
+        for flag_scene, vl_name, flag in [tuple(i) for i in
+                                          (scene.get(CHANGED_KEY) or {}).get("passes", [])]:
+            sc = bpy.data.scenes.get(flag_scene)
+            vl = sc.view_layers.get(vl_name) if sc is not None else None
+            if vl is not None and getattr(vl, flag, False) and not _pass_in_use(tree, flag):
+                setattr(vl, flag, False)
         for n in _ours(tree):
             if n.get(NODE_KEY) not in ("output", "render_layers"):
-                tree.nodes.remove(n)
-    if SCENE_KEY in scene:
-        del scene[SCENE_KEY]
+                _remove_node(tree, n)
+        for key in (NODES_KEY, OWNER_KEY, SIGNATURE_KEY):
+            if key in tree and key != NODES_KEY:
+                del tree[key]
+    views = dict((tuple(i) for i in (scene.get(CHANGED_KEY) or {}).get("views", [])))
+    for key, space in _views():
+        if key in views and space.shading.use_compositor == 'ALWAYS':
+            space.shading.use_compositor = views[key]
+    for key in (SCENE_KEY, CHANGED_KEY):
+        if key in scene:
+            del scene[key]
