@@ -119,6 +119,9 @@ def compute(
     crease_angle: float = DEFAULT_CREASE_ANGLE,
     step: float = 0.25,
     workers: int | None = None,
+    method: str = "multiscale",
+    plan=None,
+    time_scale: float = 1.0,
 ) -> Descriptor:
     """View-centred curvature descriptor of one frame (thesis 4.3).
 
@@ -158,6 +161,19 @@ def compute(
     workers : int >= 1, optional
         Threads to use; default: the CPUs this process may run on (at most 8).
         Frames under 128k pixels use one.
+    method : "multiscale" or "explicit"
+        "multiscale" (default): the same diffusion on a pyramid
+        (:mod:`core.multiscale`), whose work does not grow with
+        ``iterations``; the compositor groups compute the same numbers.
+        "explicit": the thesis's explicit scheme, step by step (the
+        reference; its cost grows linearly with ``iterations``).
+    plan : multiscale.Plan, optional
+        The pyramid to use (multiscale only); default
+        ``multiscale.plan(iterations, shape=depth.shape)``. ``step`` is then
+        ignored (the plan's steps are 1/4).
+    time_scale : float in [0, 1]
+        Multiscale only: multiplies every time step of the plan (a frame
+        smaller than the plan's, as in the compositor's viewport).
 
     Returns
     -------
@@ -188,7 +204,13 @@ def compute(
     )
     crease_angle = _check_float(crease_angle, "crease_angle", lo=0.0, lo_open=True, hi=np.pi)
     step = _check_float(step, "step", lo=0.0, lo_open=True, hi=0.25)
-    counts = _prepare_importance(importance, (H, W), iterations)
+    if method not in ("multiscale", "explicit"):
+        raise ValueError(f"method must be 'multiscale' or 'explicit'; got {method!r}")
+    counts = None
+    if method == "explicit":
+        counts = _prepare_importance(importance, (H, W), iterations)
+    elif importance is not None:
+        _prepare_importance(importance, (H, W), iterations)      # shape and value checks
     psize = _prepare_pixel_size(pixel_size, (H, W))
     workers = _resolve_workers(workers, H, W)
 
@@ -214,7 +236,13 @@ def compute(
             return _empty(H, W)
 
         # Step 3.
-        if iterations > 0:
+        if method == "multiscale":
+            from . import multiscale
+            pl = plan if plan is not None else multiscale.plan(iterations * step / 0.25, shape=(H, W))
+            if pl.iterations > 0:
+                grad = multiscale.diffuse(grad, c, pl, importance=importance,
+                                          time_scale=time_scale, workers=workers)
+        elif iterations > 0:
             _diffuse(grad, c, iterations, counts, step, pool, workers)
         del counts
 
@@ -326,8 +354,10 @@ def crease_weight(nx, ny, nz, valid, angle=DEFAULT_CREASE_ANGLE):
     return wc
 
 
-#: The largest diffusion step count the settings accept.
-MAX_ITERATIONS = 500
+#: No cap on the diffusion steps by default: the multiscale form's cost does
+#: not grow with them (``core.multiscale``), and a cap would silently change
+#: the look at high resolutions. Pass ``max_iterations`` to bound them.
+MAX_ITERATIONS = None
 
 
 def diffusion_sigma(iterations, step=0.25):
@@ -342,12 +372,13 @@ def rescaled_iterations(iterations, ratio, *, max_iterations=MAX_ITERATIONS):
     """The diffusion steps that reach as far, on a frame ``ratio`` times as
     large, as ``iterations`` steps do on the original: ``round(iterations *
     ratio^2)`` (the reach grows as the square root of the steps; see
-    :func:`diffusion_sigma`), at most ``max_iterations``. A 50 % preview gets
+    :func:`diffusion_sigma`), at most ``max_iterations`` when given. A 50 % preview gets
     a quarter of the steps and shows the same features, only smaller."""
     ratio = float(ratio)
     if not np.isfinite(ratio) or ratio <= 0:
         raise ValueError(f"ratio must be finite and > 0; got {ratio!r}")
-    return int(min(max_iterations, max(0, round(int(iterations) * ratio * ratio))))
+    n = max(0, round(int(iterations) * ratio * ratio))
+    return int(n if max_iterations is None else min(max_iterations, n))
 
 
 def iterations_for_scale(scale, height, *, step=0.25, max_iterations=MAX_ITERATIONS):
@@ -355,13 +386,16 @@ def iterations_for_scale(scale, height, *, step=0.25, max_iterations=MAX_ITERATI
     the frame ``height``: ``round((scale * height)^2 / (2 step))``, at most
     ``max_iterations``. A scale given as a fraction of the frame height
     keeps the same look at any resolution: half the height, a quarter of the
-    steps, the same features. ``scale`` 0 gives 0."""
+    steps, the same features. ``scale`` 0 gives 0. No cap unless
+    ``max_iterations`` is given: an 8K frame at 3 % needs about 34,000
+    steps, which the multiscale form runs in bounded work."""
     scale = float(scale)
     if not np.isfinite(scale) or scale < 0:
         raise ValueError(f"scale must be finite and >= 0; got {scale!r}")
     height = _check_int(height, "height")
     sigma = scale * height
-    return int(min(max_iterations, round(sigma * sigma / (2.0 * step))))
+    n = round(sigma * sigma / (2.0 * step))
+    return int(n if max_iterations is None else min(max_iterations, n))
 
 
 def diffuse(grad, conductance, iterations, *, counts=None, step=0.25, workers=1):

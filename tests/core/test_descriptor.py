@@ -382,13 +382,14 @@ def test_detail_energy_falls_as_surface_recedes():
 
 
 def test_importance_map():
+    """The explicit reference's importance: a pixel is frozen after its steps."""
     h, w, it = 96, 128, 20
     n, depth, _ = bumps(h, w, 12)
     imp = np.zeros((h, w), np.float32)
     imp[:, w // 2:] = 1.0
-    d = compute(n, depth, iterations=it, importance=imp)
-    d0 = compute(n, depth, iterations=0)
-    dn = compute(n, depth, iterations=it)
+    d = compute(n, depth, iterations=it, importance=imp, method="explicit")
+    d0 = compute(n, depth, iterations=0, method="explicit")
+    dn = compute(n, depth, iterations=it, method="explicit")
     left = np.zeros((h, w), bool)
     left[:, :w // 2 - 1] = True            # 1 pixel for the Sobel stencil
     np.testing.assert_array_equal(d.tensor[left], d0.tensor[left])
@@ -398,10 +399,10 @@ def test_importance_map():
     np.testing.assert_allclose(d.tensor[right], dn.tensor[right], atol=1e-7)
     assert np.abs(d.tensor[:, w // 2 + 4:] - d0.tensor[:, w // 2 + 4:]).max() > 1e-3
     # a uniform importance of 1/2 is half the iterations
-    half = compute(n, depth, iterations=it, importance=np.full((h, w), 0.5))
-    np.testing.assert_array_equal(half.tensor, compute(n, depth, iterations=it // 2).tensor)
+    half = compute(n, depth, iterations=it, importance=np.full((h, w), 0.5), method="explicit")
+    np.testing.assert_array_equal(half.tensor, compute(n, depth, iterations=it // 2, method="explicit").tensor)
     # NaN importance counts as 0
-    nan = compute(n, depth, iterations=it, importance=np.full((h, w), np.nan))
+    nan = compute(n, depth, iterations=it, importance=np.full((h, w), np.nan), method="explicit")
     np.testing.assert_array_equal(nan.tensor, d0.tensor)
 
 
