@@ -24,8 +24,9 @@ With line layers (the scene's, or a ``--preset``'s), each frame goes through
 the lines stage instead: one render of the passes and beauty from a copy of
 the scene, the lines drawn and composed, and ``frame_####.png`` written as the
 composited frame (plus ``lines_<layer>.####.png`` when the scene writes layer
-images). ``--preset`` applies a shipped preset by name ("Comic ink") or a
-preset file, its style on every mesh of the scene (material copies).
+images; with ``--svg``, or the scene's Lines > SVG option, the lines traced as
+vectors too: ``frame_####.svg`` and ``lines_<layer>.####.svg``).
+``--preset`` applies a shipped preset by name ("Comic ink") or a preset file, its style on every mesh of the scene (material copies).
 
 Determinism (farms): PNG frames lose the engine's render-time text chunks
 (``cycles.*.render_time`` ...), so a frame rendered in any process has the same
@@ -120,6 +121,10 @@ def build_parser():
     r.add_argument("--preset", default=None, metavar="NAME|FILE.json",
                    help="apply a preset first: a shipped one by name (e.g. 'Comic ink') or a "
                         "preset file; its style goes on every mesh of the scene")
+    r.add_argument("--svg", action="store_true",
+                   help="with line layers, also write each frame's lines as SVG beside the PNGs "
+                        "(lines_<layer>.####.svg and frame_####.svg); also on when the scene's "
+                        "Lines > SVG option is")
     from . import lines_cli
     lines_cli.add_parser(sub, _frames_arg)
     return p
@@ -186,8 +191,13 @@ def _render_command(args):
         except BadInput as exc:
             _err(str(exc))
             return EXIT_BAD_INPUT
+        want_svg = bool(getattr(args, "svg", False)
+                        or getattr(scene.expressive, "lines_write_svg", False))
         if any(l.enabled for l in scene.expressive.line_layers):
-            return _render_lines_frames(scene, frames, folder, args.overwrite)
+            return _render_lines_frames(scene, frames, folder, args.overwrite, svg=want_svg)
+        if getattr(args, "svg", False):
+            _out("--svg: the scene has no enabled line layer, so there are no lines to write "
+                 "as SVG")
         return _render_frames(scene, frames, folder, args.overwrite)
     finally:
         if registered_here:
@@ -262,8 +272,9 @@ def _apply_preset(scene, name):
                                             ", style %s" % preset.style if preset.style else ""))
 
 
-def _render_lines_frames(scene, frames, folder, overwrite):
-    """Frames through the lines stage: render passes + beauty, lines, composite."""
+def _render_lines_frames(scene, frames, folder, overwrite, svg=False):
+    """Frames through the lines stage: render passes + beauty, lines, composite
+    (and with ``svg`` the traced lines as SVG, before the composite)."""
     import bpy
     from .blender.lines import lines_stage
     from .blender.passes_io import passes
@@ -297,6 +308,13 @@ def _render_lines_frames(scene, frames, folder, overwrite):
             inputs = lines_stage.frame_inputs(
                 p, settings, warnings, matrices=lines_stage.object_matrices(scene, p.object_names))
             comp, layers = lines_stage.draw(inputs, settings)
+            if svg:
+                from .blender.lines import svg_stage
+                style = getattr(scene.expressive, "lines_svg_style", "stroke")
+                _, kept = svg_stage.write_svgs(folder, f, svg_stage.trace_frame(inputs, settings),
+                                               settings, style=style.lower(), overwrite=overwrite)
+                for k in kept:
+                    _out("  kept %s: it exists (use --overwrite)" % os.path.basename(k))
             lines_stage.write_frame(folder, f, comp, layers, settings)   # the frame last
             for w in warnings:
                 _out("  warning: " + w)

@@ -26,7 +26,9 @@ type, never evaluated. Without layers, one layer is chosen from the inputs
 (contours with depth, else luminance edges).
 
 Writes ``OUTPUT/lines.####.png`` (and ``lines_<layer>.####.png`` per layer);
-existing frames are kept unless ``--overwrite``. Exit codes: 0 done, 2 bad
+with ``--svg`` also ``lines.####.svg`` and ``lines_<layer>.####.svg`` (the
+lines traced as vectors, :mod:`core.trace`); existing frames are kept unless
+``--overwrite``. Exit codes: 0 done, 2 bad
 input (nothing written), 1 a frame failed (finished frames kept).
 """
 
@@ -72,6 +74,12 @@ def add_parser(sub, frames_type):
     p.add_argument("--no-layer-images", action="store_true",
                    help="write only the composited frame, not one image per layer")
     p.add_argument("--overwrite", action="store_true", help="redo frames that exist")
+    p.add_argument("--svg", action="store_true",
+                   help="also write the lines as vectors: lines_<layer>.####.svg per layer and "
+                        "lines.####.svg with every layer (SVG 1.1)")
+    p.add_argument("--svg-style", choices=("stroke", "outline"), default="stroke",
+                   help="SVG variable width as centre-line paths grouped by width (stroke, "
+                        "default) or one filled outline per stroke (outline)")
     return p
 
 
@@ -308,7 +316,15 @@ def run(args, out, err):
             continue
         t0 = time.perf_counter()
         try:
-            comp, layers = lines_stage.draw(load_frame(args, f), settings)
+            inp = load_frame(args, f)
+            comp, layers = lines_stage.draw(inp, settings)
+            if args.svg:                # before the composite, which marks the frame done
+                from .blender.lines import svg_stage
+                _, kept = svg_stage.write_svgs(folder, f, svg_stage.trace_frame(inp, settings),
+                                               settings, style=args.svg_style,
+                                               overwrite=args.overwrite)
+                for k in kept:
+                    out("  kept %s: it exists (use --overwrite)" % os.path.basename(k))
             lines_stage.write_frame(folder, f, comp, layers, settings)
         except (BadInput, ValueError, OSError, RuntimeError) as exc:
             err("frame %d failed: %s" % (f, exc))

@@ -197,6 +197,39 @@ def add_compositor_output(tree):
     return tree.nodes.new(COMPOSITOR_OUTPUT)
 
 
+#: Node inputs that one Blender line has and the other has not: ``{(node type, input name):
+#: whether this line's node has it}``. A definition marks such an input with a trailing ``?``
+#: (``"Interpolation?"``); the builder sets it where this table says the node has it and
+#: raises where the node disagrees, so a socket renamed in a later Blender fails loudly
+#: instead of falling back to its default. On 5.x these inputs replaced 4.5's node
+#: properties (Translate's and Map UV's interpolation and wrapping, Levels' channel).
+OPTIONAL_INPUTS = {
+    ("CompositorNodeTranslate", "Interpolation"): IS_5,
+    ("CompositorNodeTranslate", "Extension X"): IS_5,
+    ("CompositorNodeTranslate", "Extension Y"): IS_5,
+    ("CompositorNodeMapUV", "Interpolation"): IS_5,
+    ("CompositorNodeMapUV", "Extension X"): IS_5,
+    ("CompositorNodeMapUV", "Extension Y"): IS_5,
+    ("CompositorNodeDisplace", "Extension X"): IS_5,
+    ("CompositorNodeDisplace", "Extension Y"): IS_5,
+    ("CompositorNodeLevels", "Channel"): IS_5,
+}
+
+
+def has_optional_input(node_type, name):
+    """Whether this line's ``node_type`` has the input ``name`` of :data:`OPTIONAL_INPUTS`.
+    Raises KeyError for a pair the table does not list."""
+    return OPTIONAL_INPUTS[(node_type, name)]
+
+
+def for_this_line(blender_min=None, blender_max=None):
+    """Whether this Blender is at least ``blender_min`` and below ``blender_max``
+    (``[major, minor]`` each, or None)."""
+    v = VERSION[:2]
+    return (blender_min is None or v >= tuple(blender_min)) and \
+        (blender_max is None or v < tuple(blender_max))
+
+
 def render_pass(render_layers, name_5x, name_45):
     """A Render Layers node's output for a pass (5.x names its light passes
     "Diffuse Direct", 4.5 "DiffDir"), or None when the pass is off."""

@@ -174,6 +174,15 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
                     progress=lambda k, n, name: self._progress(context, self._i, 1 + k / max(n, 1)))
                 self._progress(context, self._i, 2)
                 t2 = time.perf_counter()
+                st = self._scene.expressive
+                if st.lines_write_svg:          # before the composite, which marks the frame done
+                    from ..blender.lines import svg_stage
+                    _, kept = svg_stage.write_svgs(
+                        self._folder, frame, svg_stage.trace_frame(inputs, self._settings),
+                        self._settings, style=st.lines_svg_style.lower(),
+                        overwrite=self._overwrite)
+                    self._warnings += ["kept %s (it exists; enable Overwrite to redo it)"
+                                       % os.path.basename(k) for k in kept]
                 lines_stage.write_frame(self._folder, frame, comp, layers, self._settings)
                 if self._scene.expressive.keep_passes:
                     self._keep_passes(p, inputs)
@@ -294,8 +303,78 @@ class EXPRESSIVE_OT_render_key(bpy.types.Operator):
         return bpy.ops.expressive.render_lines(frames='RANGE' if self.animation else 'CURRENT')
 
 
+class EXPRESSIVE_OT_bake_lines_gpencil(FrameJob, bpy.types.Operator):
+    """Trace the line layers into strokes and bake them into a Grease Pencil object: one layer
+    per line layer, one drawing per frame, with per-point radius, opacity and colour, placed on
+    the surfaces from the depth pass (silhouettes on the near side). Esc stops after the current
+    frame and keeps the baked ones; undoable"""
+    bl_idname = "expressive.bake_lines_gpencil"
+    bl_label = "Bake Lines to Grease Pencil"
+    bl_options = {'REGISTER', 'UNDO'}
+    STAGES = 2      # progress steps per frame: render, trace and write
+
+    frames: EnumProperty(
+        name="Frames", description="Which frames to bake",
+        items=[('SETTING', "As Set", "The Frames setting of the Expressive panel"),
+               ('CURRENT', "Current Frame", "The current frame only"),
+               ('RANGE', "Frame Range", "The scene's frame range")],
+        default='SETTING', options={'SKIP_SAVE'})
+
+    poll = EXPRESSIVE_OT_render_lines.poll
+
+    def _prepare(self, context):
+        from ..blender.lines import gp_bake
+        scene = context.scene
+        st = scene.expressive
+        self._engine = None if st.engine == 'SCENE' else st.engine
+        self._samples = st.samples or None
+        passes.check_scene(scene, self._engine)
+        self._settings = lines_stage.LinesSettings.from_scene(scene)
+        if not self._settings.enabled:
+            raise ValueError("no line layer is enabled")
+        self._scene = scene
+        self._frames = export.frame_list(scene, st.frames if self.frames == 'SETTING' else self.frames)
+        self._frame0 = scene.frame_current
+        self._ob = gp_bake.bake_object(scene)
+        self._i, self._strokes, self._warnings = 0, 0, []
+
+    def _step(self, context):
+        from ..blender.lines import gp_bake
+        frame = self._frames[self._i]
+        counts = gp_bake.bake_frame(
+            self._scene, self._ob, frame, self._settings, engine=self._engine,
+            samples=self._samples, warnings=self._warnings,
+            progress=lambda s: self._progress(context, self._i, s * self.STAGES))
+        self._strokes += sum(counts.values())
+        self._i += 1
+        self._progress(context, self._i)
+        return self._i < len(self._frames)
+
+    def _finish(self, context, cancelled=False):
+        context.window_manager.progress_end()
+        if self._scene.frame_current != self._frame0:
+            self._scene.frame_set(self._frame0)
+        for msg in self._warnings:
+            self.report({'WARNING'}, msg)
+        msg = "Baked %d stroke(s) on %d frame(s) into the Grease Pencil object %r" % (
+            self._strokes, self._i, self._ob.name)
+        if cancelled:
+            msg = "Cancelled after %d of %d frame(s); baked frames kept. " % (
+                self._i, len(self._frames)) + msg
+        self.report({'WARNING'} if cancelled else {'INFO'}, msg)
+
+    def _fail(self, context, exc):
+        self._stop_timer(context)
+        context.window_manager.progress_end()
+        if self._scene.frame_current != self._frame0:
+            self._scene.frame_set(self._frame0)
+        self.report({'ERROR'}, "Frame %d: %s" % (self._frames[self._i], exc))
+        return {'CANCELLED'}
+
+
 CLASSES = (EXPRESSIVE_OT_line_layer_add, EXPRESSIVE_OT_line_layer_remove,
            EXPRESSIVE_OT_line_layer_move, EXPRESSIVE_OT_render_lines,
+           EXPRESSIVE_OT_bake_lines_gpencil,
            EXPRESSIVE_OT_lines_to_compositor, EXPRESSIVE_OT_render_key)
 
 

@@ -67,6 +67,7 @@ class EXPRESSIVE_PT_output(_RenderPanel, bpy.types.Panel):
         layout.prop(st, "keep_passes")
         layout.prop(st, "lines_naming")
         layout.prop(st, "lines_write_layers")
+        _draw_svg_options(layout, context.scene)
         layout.operator("expressive.export_passes", icon='RENDER_ANIMATION')
 
 
@@ -220,7 +221,9 @@ class EXPRESSIVE_PT_lines(_RenderPanel, bpy.types.Panel):
             layout.prop(st, "paper_color")
         layout.prop(st, "lines_naming")
         layout.prop(st, "lines_write_layers")
+        _draw_svg_options(layout, context.scene)
         layout.operator("expressive.render_lines", icon='RENDER_STILL')
+        layout.operator("expressive.bake_lines_gpencil", icon='OUTLINER_OB_GREASEPENCIL')
         layout.prop(st, "lines_on_render")
         if st.lines_on_render:
             from ..blender.pipeline import render_hooks
@@ -230,6 +233,24 @@ class EXPRESSIVE_PT_lines(_RenderPanel, bpy.types.Panel):
             if problems:
                 layout.operator("expressive.setup_render_output")
         layout.operator("expressive.lines_to_compositor", icon='NODE_COMPOSITING')
+
+
+def _draw_svg_options(layout, scene):
+    """SVG beside the PNG layers, and where the vectors come from."""
+    st = scene.expressive
+    layout.prop(st, "lines_write_svg")
+    if not st.lines_write_svg:
+        return
+    layout.prop(st, "lines_svg_style")
+    try:
+        from ..blender.compositor import setup as compositor_setup
+        compositing = compositor_setup.is_set_up(scene)
+    except Exception:       # the compositor path is optional here
+        compositing = False
+    if compositing or st.lines_on_render:
+        col = layout.column(align=True)
+        col.label(text="A compositor cannot write vectors: SVG comes from", icon='INFO')
+        col.label(text="Render Lines, the render command (--svg) or the bake")
 
 
 class EXPRESSIVE_PT_view_layer_lines(bpy.types.Panel):

@@ -226,7 +226,7 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
         description="How much curvature grows toward silhouettes: 1 is the exact height-field "
                     "curvature (unbounded at silhouettes), 0 ignores foreshortening. "
                     "The authors' own shader uses 0.4",
-        default=0.4, min=0.0, soft_max=1.0,
+        default=0.4, min=0.0, max=4.0, soft_max=1.0,
     )
     iterations: IntProperty(
         name="Scale (Iterations)",
@@ -463,6 +463,23 @@ class ExpressiveSettings(bpy.types.PropertyGroup):
         description="Also write each line layer alone (lines_<layer>.<frame>.png, transparent), "
                     "for the compositor",
         default=True,
+    )
+    lines_write_svg: BoolProperty(
+        name="SVG",
+        description="Also write the lines as vectors: each layer traced into strokes "
+                    "(lines_<layer>.<frame>.svg) and all layers as groups in one file "
+                    "(lines.<frame>.svg), beside the PNGs. Render Lines and the render command "
+                    "write them; the compositor and F12 with Expressive on cannot",
+        default=False,
+    )
+    lines_svg_style: EnumProperty(
+        name="SVG Width",
+        description="How the SVG draws the lines' varying width",
+        items=[('STROKE', "Stroke Paths", "Centre-line paths with a stroke width, cut where the "
+                "width changes by 10 %: editable as strokes"),
+               ('OUTLINE', "Outlines", "One filled outline per stroke: the width varies "
+                "continuously")],
+        default='STROKE',
     )
 
 

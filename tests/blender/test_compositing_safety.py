@@ -204,6 +204,9 @@ def test_passes_are_turned_on_in_the_view_layer_our_nodes_read():
 
 
 def test_undo_then_a_panel_change_reaches_the_nodes():
+    """In Blender the undo step of a panel change is pushed before the sync writes the nodes:
+    it holds the new panel value beside the old node value. Undoing back to it must not
+    leave the nodes behind the panel."""
     sc = _scene(layers=0)
     setup.setup(sc)
     live.refresh(sc)
@@ -212,19 +215,22 @@ def test_undo_then_a_panel_change_reaches_the_nodes():
         tree = compat.compositor_tree(bpy.context.scene)
         return _ours(tree, "deferred")[0].inputs["Curvature Scale"].default_value
 
-    st = bpy.context.scene.expressive
-    before = st.deferred_curvature_scale
-    bpy.ops.ed.undo_push(message="before")
-    st.deferred_curvature_scale = before + 1.0
+    before = sc.expressive.deferred_curvature_scale
+    sc.expressive.deferred_curvature_scale = before + 1.0
+    bpy.ops.ed.undo_push(message="curvature")         # panel: new value, nodes: old value
     assert live.refresh(bpy.context.scene)
     assert node_value() == pytest.approx(before + 1.0)
-    bpy.ops.ed.undo_push(message="after")
-    bpy.ops.ed.undo()                                 # panel and nodes back to `before`
-    assert bpy.context.scene.expressive.deferred_curvature_scale == pytest.approx(before)
-    assert node_value() == pytest.approx(before)
-    bpy.context.scene.expressive.deferred_curvature_scale = before + 1.0   # the same change again
-    live.refresh(bpy.context.scene)
-    assert node_value() == pytest.approx(before + 1.0), "the nodes kept the undone value"
+    bpy.context.scene.render.resolution_x += 2          # something else, its own undo step
+    bpy.ops.ed.undo_push(message="resolution")
+    bpy.ops.ed.undo()                                   # back to "curvature"
+    sc = bpy.context.scene
+    assert sc.expressive.deferred_curvature_scale == pytest.approx(before + 1.0)
+    assert node_value() == pytest.approx(before)        # what that step holds
+    live.refresh(sc)
+    assert node_value() == pytest.approx(before + 1.0), "the nodes stayed behind the panel"
+    sc.expressive.deferred_curvature_scale = before + 2.0   # then a panel change
+    live.refresh(sc)
+    assert node_value() == pytest.approx(before + 2.0)
 
 
 def test_failed_sync_is_retried_and_reported(monkeypatch):

@@ -50,11 +50,20 @@ the first); ``$index`` is the copy's number from 1. Build parameters are
 stored on the tree (``expressive_params``): one tree per parameter set,
 found again by them. ``blender_min`` / ``blender_max`` ([major, minor])
 pick the definition of a group for the running Blender line. An input
-key ending in ``?`` is set only where the node has that socket.
+key ending in ``?`` names an input that one Blender line's node has and the
+other's has not: it is listed in :data:`compat.OPTIONAL_INPUTS`, set where
+that table says this line has it, and a node that disagrees with the table
+(a socket renamed in a later Blender) raises :class:`DefinitionError`.
 
 A ``script`` key names an OSL source in ``node_groups/osl/``: the script node
 gets it as an INTERNAL text datablock, compiled at build time (its sockets
-come from the shader's parameters; see ``osl_support``).
+come from the shader's parameters; see ``shading.osl_support``).
+
+Imports go one way: this module imports neither the ``ops`` form
+(:mod:`.node_ops`) nor the OSL support (``shading.osl_support``); each of
+them registers what it builds with :func:`register_extension` when it is
+imported (this package imports :mod:`.node_ops`, the shading package
+imports ``osl_support``).
 
 ``input`` and ``output`` name the group's own input and output nodes. A
 socket is named by its name or identifier (``mix.A``), or by position among
@@ -66,6 +75,8 @@ import json
 import os
 
 import bpy
+
+from .. import compat
 
 #: Folder of the definitions: ``node_groups/`` beside ``expressive_addon/``, in the
 #: repository and in the installed extension alike.
@@ -84,6 +95,71 @@ class DefinitionError(ValueError):
     """A node-group definition that cannot be built; says which group and what is wrong."""
 
 
+#: Every key a definition may hold, by where it sits; any other key is refused when the
+#: definitions are loaded (a key nothing reads would be silently ignored). ``style`` is
+#: read by the shading materials, the rest by this builder and :mod:`.node_ops`.
+KEYS = {
+    "definition": {"name", "version", "type", "description", "inputs", "outputs", "nodes",
+                   "links", "ops", "outputs_from", "single_values", "drivers", "blender_min",
+                   "blender_max", "style"},
+    "socket": {"name", "type", "description", "default", "min", "max", "subtype", "hide_value"},
+    "node": {"type", "group", "props", "label", "inputs", "location", "image", "script"},
+    "op": {"when", "in", "repeat", "carry", "props", "per_copy", "params"},
+}
+
+#: ``{key: function}``: what builds the definition keys that live in other modules
+#: (``"ops"``: :mod:`.node_ops`; ``"script"``: ``shading.osl_support``).
+_EXTENSIONS = {}
+_EXTENSION_MODULES = {"ops": "expressive_addon.blender.nodes.node_ops",
+                      "script": "expressive_addon.blender.shading.osl_support"}
+
+
+def register_extension(key, fn):
+    """Let ``fn`` build the definition key ``key`` (called by the module that owns it)."""
+    _EXTENSIONS[key] = fn
+
+
+def _extension(key, where):
+    fn = _EXTENSIONS.get(key)
+    if fn is None:
+        raise DefinitionError("%s: the %r key is built by %s, which is not imported"
+                              % (where, key, _EXTENSION_MODULES.get(key, "another module")))
+    return fn
+
+
+def unknown_keys(d):
+    """``[(where, key)]``: the keys of definition ``d`` that nothing reads (see :data:`KEYS`)."""
+    bad = [("definition", k) for k in d if k not in KEYS["definition"] and not k.startswith("_")]
+    for item in d.get("inputs", []) + d.get("outputs", []):
+        bad += [("socket %r" % item.get("name"), k) for k in item if k not in KEYS["socket"]]
+    for name, spec in d.get("nodes", {}).items():
+        bad += [("node %r" % name, k) for k in spec if k not in KEYS["node"]]
+    for op in d.get("ops", []):
+        if isinstance(op, list) and len(op) > 2 and isinstance(op[-1], dict):
+            bad += [("op %r" % op[0], k) for k in op[-1] if k not in KEYS["op"]]
+    return bad
+
+
+def optional_input(node, key, where):
+    """The input ``key`` (listed in :data:`compat.OPTIONAL_INPUTS`) of ``node``, or None on
+    a Blender line whose node has no such input. Raises :class:`DefinitionError` when the
+    pair is not listed, or when the node disagrees with the table (a renamed socket)."""
+    try:
+        want = compat.has_optional_input(node.bl_idname, key)
+    except KeyError:
+        raise DefinitionError("%s: the optional input %r of %s is not listed in "
+                              "compat.OPTIONAL_INPUTS (say there which Blender lines have it)"
+                              % (where, key, node.bl_idname)) from None
+    has = any(s.name == key or s.identifier == key for s in node.inputs)
+    if has != want:
+        raise DefinitionError("%s: %s %s an input %r on Blender %s, but compat.OPTIONAL_INPUTS "
+                              "says it %s (renamed or added in this Blender?); it has %s" % (
+                                  where, node.bl_idname, "has" if has else "has no", key,
+                                  bpy.app.version_string, "should" if want else "should not",
+                                  ", ".join(repr(s.name) for s in node.inputs)))
+    return _socket(node, key, False, where) if has else None
+
+
 def definition_files(kind="shader"):
     """The JSON files of the shader groups (``node_groups/``) or of the
     compositor groups (``node_groups/compositor/``)."""
@@ -92,9 +168,7 @@ def definition_files(kind="shader"):
 
 
 def _for_this_blender(d):
-    v = tuple(bpy.app.version[:2])
-    lo, hi = d.get("blender_min"), d.get("blender_max")
-    return (lo is None or v >= tuple(lo)) and (hi is None or v < tuple(hi))
+    return compat.for_this_line(d.get("blender_min"), d.get("blender_max"))
 
 
 def load_definitions(kind="shader"):
@@ -109,6 +183,10 @@ def load_definitions(kind="shader"):
                 raise DefinitionError("%s is not valid JSON: %s" % (path, exc)) from exc
         if "name" not in d:
             raise DefinitionError("%s has no \"name\"" % path)
+        bad = unknown_keys(d)
+        if bad:
+            raise DefinitionError("%s: keys that nothing reads: %s" % (
+                path, ", ".join("%s in %s" % (k, w) for w, k in bad)))
         if not _for_this_blender(d):
             continue
         d["_file"] = path
@@ -206,12 +284,13 @@ def build(defn, defs=None, tree=None, params=None):
             node[IMAGE_KEY] = spec["image"]
             node.image = _image(spec["image"])
         if "script" in spec:
-            _script(node, spec["script"], here)
+            _extension("script", here)(node, spec["script"], here)
         for sock_key, value in spec.get("inputs", {}).items():
             if sock_key.endswith("?"):
-                sock_key = sock_key[:-1]
-                if not any(s.name == sock_key or s.identifier == sock_key for s in node.inputs):
-                    continue
+                sock = optional_input(node, sock_key[:-1], here)
+                if sock is not None:
+                    _set_value(sock, value, here)
+                continue
             _set_value(_socket(node, sock_key, False, here), value, here)
         if "location" in spec:
             node.location = spec["location"]
@@ -223,22 +302,8 @@ def build(defn, defs=None, tree=None, params=None):
             raise DefinitionError("%s: unknown node %r" % (here, na if na not in nodes else nb))
         tree.links.new(_socket(nodes[na], sa, True, here), _socket(nodes[nb], sb, False, here))
     if "ops" in defn or "outputs_from" in defn:
-        from . import node_ops
-        node_ops.build_ops(tree, defn, nodes, params, defs, where)
+        _extension("ops", where)(tree, defn, nodes, params, defs, where)
     return tree
-
-
-def _script(node, filename, where):
-    """Fill a ShaderNodeScript from ``node_groups/osl/<filename>``: INTERNAL mode, a text
-    datablock holding the source, compiled now so its sockets exist for the links. Values
-    set with ``osl_support.set_script_input`` (file names) survive the rebuild."""
-    from ..shading import osl_support
-    try:
-        text = osl_support.source_text(os.path.join(DEFINITIONS_DIR, "osl", filename))
-        osl_support.compile_script_node(node, text)
-        osl_support.restore_script_inputs(node)
-    except (OSError, osl_support.OSLCompileError) as exc:
-        raise DefinitionError("%s: %s" % (where, exc)) from exc
 
 
 def _image(name):

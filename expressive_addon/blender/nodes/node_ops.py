@@ -196,9 +196,10 @@ def _bind(tree, node, args, named, refs, params, here):
     for sock, arg in zip(inputs, args):
         _feed(tree, node, sock, arg, refs, params, here)
     for key, arg in named.items():
-        optional = key.endswith("?")
-        key = key.rstrip("?")
-        if optional and not any(s.name == key or s.identifier == key for s in node.inputs):
+        if key.endswith("?"):           # an input one Blender line has (compat.OPTIONAL_INPUTS)
+            sock = node_builder.optional_input(node, key[:-1], here)
+            if sock is not None:
+                _feed(tree, node, sock, arg, refs, params, here)
             continue
         _feed(tree, node, node_builder._socket(node, key, False, here), arg, refs, params, here)
 
@@ -277,3 +278,5 @@ def _repeat(tree, kind, args, opts, refs, params, defs, here, x):
         prev = node
     return _Ref(prev)
 
+
+node_builder.register_extension("ops", build_ops)

@@ -20,6 +20,7 @@ import os
 import bpy
 
 from .. import compat
+from ..nodes import node_builder
 
 #: Custom property marking a text datablock this add-on filled from an .osl file.
 TEXT_KEY = "expressive_osl_source"
@@ -123,9 +124,20 @@ def script_is_current(node, path):
             and node.script.as_string().rstrip("\n") == expected_source(path).rstrip("\n"))
 
 
+def build_script_node(node, filename, where):
+    """The builder's ``script`` key: fill a ShaderNodeScript from ``node_groups/osl/<filename>``
+    (INTERNAL mode, a text datablock holding the source), compiled now so its sockets exist
+    for the links. Values set with :func:`set_script_input` (file names) survive the rebuild."""
+    try:
+        text = source_text(os.path.join(node_builder.DEFINITIONS_DIR, "osl", filename))
+        compile_script_node(node, text)
+        restore_script_inputs(node)
+    except (OSError, OSLCompileError) as exc:
+        raise node_builder.DefinitionError("%s: %s" % (where, exc)) from exc
+
+
 def refresh_light_warping(group=None):
     """Recompile the Light Warping script if it is not current. Returns True if it did."""
-    from ..nodes import node_builder
     group = group or node_builder.find_group(LIGHT_WARPING)
     if group is None or "warp" not in group.nodes:
         return False
@@ -138,7 +150,6 @@ def refresh_light_warping(group=None):
 
 
 def light_warping_source():
-    from ..nodes import node_builder
     return os.path.join(node_builder.DEFINITIONS_DIR, "osl", "expressive_light_warping.osl")
 
 
@@ -183,7 +194,6 @@ def check(scene):
 
 
 def stale_problems():
-    from ..nodes import node_builder
     group = node_builder.find_group(LIGHT_WARPING)
     if group is None or "warp" not in group.nodes:
         return []
@@ -223,7 +233,6 @@ def restore_script_inputs(node):
 
 def light_warping_script(group=None):
     """The script node of the Light Warping group (built if needed)."""
-    from ..nodes import node_builder
     group = group or node_builder.ensure_group(LIGHT_WARPING)
     return group.nodes["warp"]
 
@@ -243,7 +252,6 @@ def environment(group=None):
 
 def environment_problems(scene):
     """The Light Warping group's environment file, when set but unreadable."""
-    from ..nodes import node_builder
     group = node_builder.find_group(LIGHT_WARPING)
     if group is None or "warp" not in group.nodes:
         return []
@@ -257,3 +265,6 @@ def environment_problems(scene):
         return ["Light Warping's environment file %r is not found (it renders the gradient sky)"
                 % path]
     return []
+
+
+node_builder.register_extension("script", build_script_node)
