@@ -24,7 +24,8 @@ from bpy_scenes import add_camera, add_light, add_sphere, reset  # noqa: E402
 from expressive_addon.blender import compat
 from expressive_addon.blender.nodes import node_builder
 from expressive_addon.blender.passes_io import passes
-from expressive_addon.core import descriptor  # noqa: E402
+from expressive_addon.blender.compositor import groups
+from expressive_addon.core import descriptor, multiscale  # noqa: E402
 
 GROUP = "Expressive Descriptor (Compositor)"
 FIELDS = ["k1", "k2", "Mean", "Valid", "Silhouette", "Crease", "Conductance",
@@ -58,8 +59,24 @@ def _saddle_maps(W=48, H=40):
     return n.astype(np.float32), depth
 
 
+def _params(N, shape):
+    """The group's build parameters for N steps on a frame of ``shape``: the
+    multiscale plan on 5.x, the explicit steps on 4.5."""
+    return groups.descriptor_params(N, shape=shape)
+
+
 def _reference(n, depth, **kw):
+    """core.descriptor.compute with the diffusion the group runs on this
+    Blender line: the same multiscale plan (5.x), or the explicit steps (4.5)."""
     d = np.where((depth > 0) & (depth < 1e9), depth, np.inf)
+    if "method" not in kw and "plan" not in kw:
+        if groups.pyramid_supported():
+            kw["plan"] = multiscale.plan(kw.get("iterations", 0), shape=d.shape)
+            if "time_scale" in kw:
+                kw["time_scale"] = kw["time_scale"]
+        else:
+            kw["method"] = "explicit"
+            kw.pop("time_scale", None)
     ref = descriptor.compute(n, d, **kw)
     return {"k1": ref.k1, "k2": ref.k2, "Mean": ref.mean, "Valid": ref.valid.astype(np.float32),
             "Silhouette": ref.silhouette, "Crease": ref.crease, "Conductance": ref.conductance,
@@ -91,7 +108,7 @@ def test_sphere_fields_match_numpy(device):
     N = 6
     res = ce.evaluate(GROUP, {"Normal": n, "Depth": depth}, FIELDS, size=(48, 40), device=device,
                       values={"Iterations": float(N), "Foreshortening": 0.4},
-                      params={"steps": N}, camera=True)
+                      params=_params(N, (40, 48)), camera=True)
     ref = _reference(n, depth, iterations=N, foreshortening=0.4)
     _compare(res, ref)
     # the sphere is convex: both curvatures positive inside, zero on background
@@ -111,7 +128,7 @@ def test_saddle_with_importance_and_crease_matches_numpy():
     N = 8
     res = ce.evaluate(GROUP, {"Normal": n2, "Depth": depth, "Importance": imp}, FIELDS, size=(48, 40),
                       values={"Iterations": float(N), "Foreshortening": 1.0},
-                      params={"steps": N}, camera=True)
+                      params=_params(N, (40, 48)), camera=True)
     ref = _reference(n2, depth, iterations=N, foreshortening=1.0, importance=imp)
     _compare(res, ref)
     assert ref["Crease"].max() == 1.0 and res["Crease"].max() > 0.999
@@ -121,22 +138,75 @@ def test_saddle_with_importance_and_crease_matches_numpy():
 
 
 def test_reference_height_rescales_the_steps():
-    """A frame half the Reference Height diffuses a quarter of Iterations:
-    the same features as 100 %, only smaller (issue 10, resolution)."""
+    """A frame half the Reference Height asks for a quarter of Iterations:
+    the same features as 100 %, only smaller (issue 10, resolution). On 5.x
+    the group's levels are gated to that time, as core.multiscale's
+    time_scale; on 4.5 every explicit step is shortened."""
     n, depth, _ = _sphere_maps()
-    N = 4
+    N = 4 if not groups.pyramid_supported() else 40
     res = ce.evaluate(GROUP, {"Normal": n, "Depth": depth}, FIELDS, size=(48, 40),
-                      values={"Iterations": float(4 * N), "Reference Height": 80.0},
-                      params={"steps": N}, camera=True)
-    _compare(res, _reference(n, depth, iterations=N))
-    # Iterations below the built steps: shorter steps, the same diffusion time
-    res_half = ce.evaluate(GROUP, {"Normal": n, "Depth": depth}, ["k1"], size=(48, 40),
-                           values={"Iterations": 2.0}, params={"steps": 4}, camera=True)
-    ref2 = _reference(n, depth, iterations=2)
-    ref0 = _reference(n, depth, iterations=0)
-    e2 = np.abs(res_half["k1"] - ref2["k1"]).max()
-    e0 = np.abs(res_half["k1"] - ref0["k1"]).max()
-    assert e2 < 0.25 * e0
+                      values={"Iterations": float(N), "Reference Height": 80.0},
+                      params=_params(N, (80, 96)), camera=True)
+    if groups.pyramid_supported():
+        ref = _reference(n, depth, iterations=N, time_scale=0.25,
+                         plan=multiscale.plan(N, shape=(80, 96)))
+    else:       # 4 x N at twice our height: N steps here
+        res = ce.evaluate(GROUP, {"Normal": n, "Depth": depth}, FIELDS, size=(48, 40),
+                          values={"Iterations": float(4 * N), "Reference Height": 80.0},
+                          params=_params(N, (40, 48)), camera=True)
+        ref = _reference(n, depth, iterations=N, method="explicit")
+    _compare(res, ref)
+
+
+@pytest.mark.skipif(not groups.pyramid_supported(), reason="the multiscale groups need 5.x's Scale node")
+@pytest.mark.parametrize("device", ["CPU", "GPU"])
+def test_multiscale_levels_match_numpy(device):
+    """Two levels and a coarsest one (40 steps on 96x80): the compositor's
+    pyramid computes core.multiscale's numbers on both devices."""
+    W, H = 96, 80
+    n, depth, hit = _sphere_maps(W, H, r=32.0)
+    n = n.copy()
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    n[..., 0] += 0.05 * np.sin(xx / 3.0) * hit          # detail for the diffusion to remove
+    n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-9)
+    n *= hit[..., None]
+    N = 40
+    pl = multiscale.plan(N, shape=(H, W))
+    assert pl.levels == 2
+    res = ce.evaluate(GROUP, {"Normal": n, "Depth": depth}, FIELDS, size=(W, H), device=device,
+                      values={"Iterations": float(N), "Foreshortening": 0.4},
+                      params=_params(N, (H, W)), camera=True)
+    ref = _reference(n, depth, iterations=N, foreshortening=0.4)
+    _compare(res, ref)
+    # and it diffused: far from the explicit 0-step field
+    raw = _reference(n, depth, iterations=0, foreshortening=0.4, method="explicit")
+    assert np.abs(raw["k1"] - ref["k1"])[hit].max() > 0.02
+
+
+def _count_nodes(tree, seen=None):
+    total = 0
+    for node in tree.nodes:
+        total += 1
+        if getattr(node, "node_tree", None) is not None:
+            total += _count_nodes(node.node_tree)
+    return total
+
+
+@pytest.mark.skipif(not groups.pyramid_supported(), reason="the multiscale groups need 5.x's Scale node")
+def test_node_count_stays_flat_as_the_scale_grows():
+    """The evaluated nodes of the descriptor at 0.25 % to 3 % of an 8K frame's
+    height: bounded, growing with log(scale) only, where the explicit group
+    grew with (scale x height)^2."""
+    from expressive_addon.blender.nodes import node_builder
+    counts = []
+    for scale in (0.0025, 0.01, 0.03):
+        H, W = 4320, 7680
+        N = descriptor.iterations_for_scale(scale, H)
+        tree = node_builder.ensure_group(GROUP, params=_params(N, (H, W)))
+        counts.append((N, _count_nodes(tree)))
+    assert counts[-1][0] > 30000
+    assert all(c < 1200 for _, c in counts), counts
+    assert counts[-1][1] < 2 * counts[0][1], counts
 
 
 def _rendered_parity(sc, N=5, foreshortening=0.4, size=(48, 36)):
@@ -158,7 +228,7 @@ def _rendered_parity(sc, N=5, foreshortening=0.4, size=(48, 36)):
     tree, out, _ = compat.ensure_compositor_tree(sc)
     rl = next(nd for nd in tree.nodes if nd.bl_idname == 'CompositorNodeRLayers')
     node = tree.nodes.new('CompositorNodeGroup')
-    node.node_tree = node_builder.ensure_group(GROUP, params={"steps": N})
+    node.node_tree = node_builder.ensure_group(GROUP, params=_params(N, (H, W)))
     tree.links.new(rl.outputs["Normal"], node.inputs["Normal"])
     tree.links.new(rl.outputs["Depth"], node.inputs["Depth"])
     node.inputs["Iterations"].default_value = N

@@ -12,8 +12,10 @@ from expressive_addon.blender.compositor import groups  # noqa: E402
 from expressive_addon.blender.nodes import node_builder, node_ops  # noqa: E402
 
 PARAMS = {
-    groups.DESCRIPTOR: groups.descriptor_params(3),
+    groups.DESCRIPTOR: groups.descriptor_params(30, shape=(64, 64)),
     groups.LINES: groups.lines_params("contour", 3, 2),
+    groups.PYRAMID: groups.descriptor_params(30, shape=(64, 64)).get("pyramid"),
+    "Expressive Pyramid Step (Compositor)": {"gated": 1, "out": "g"},
 }
 
 
@@ -39,8 +41,13 @@ def test_parameter_sets_are_separate_trees():
     b = groups.ensure_descriptor_group(5)
     assert a != b
     assert groups.ensure_descriptor_group(2) == a
-    steps = lambda t: sum(1 for n in t.nodes if n.bl_idname == 'CompositorNodeGroup'
-                          and n.node_tree.get(node_builder.NAME_KEY) == "Expressive Diffusion Step (Compositor)")
+    step = ("Expressive Pyramid Step (Compositor)" if groups.pyramid_supported()
+            else "Expressive Diffusion Step (Compositor)")
+
+    def steps(t):
+        return sum(1 + steps(n.node_tree) if n.node_tree.get(node_builder.NAME_KEY) == step
+                   else steps(n.node_tree)
+                   for n in t.nodes if n.bl_idname == 'CompositorNodeGroup') if t else 0
     assert (steps(a), steps(b)) == (2, 5)
 
 

@@ -28,11 +28,47 @@ def lines_supported():
     return compat.IS_5
 
 
-def descriptor_params(steps):
-    steps = int(steps)
-    if steps < 0:
-        raise ValueError("steps must be >= 0; got %r" % steps)
-    return {"steps": steps}
+PYRAMID = "Expressive Pyramid Level (Compositor)"
+
+
+def pyramid_supported():
+    """The multiscale groups read their levels through Scale nodes with a
+    bilinear, extended resampling that only 5.x's Scale node lets us choose;
+    4.5 keeps the explicit diffusion (see docs/how-it-works.md)."""
+    return compat.IS_5
+
+
+def pyramid_params(the_plan):
+    """Build parameters of the levels of :class:`core.multiscale.Plan`
+    ``the_plan``, nested: each finer level holds its coarser ``child``. The
+    numbers are the plan's (and so the NumPy path's, ``core.multiscale``)."""
+    from ...core import multiscale
+    child = None
+    for r in range(the_plan.levels + 1):
+        level = the_plan.levels - r
+        p = {"remaining": r, "pre": the_plan.pre, "post": the_plan.post,
+             "coarse_steps": the_plan.coarse_steps, "coarse_dt": float(the_plan.coarse_dt),
+             "coarse_time": 0.25 / float(the_plan.coarse_dt), "child": child,
+             "level_out": "coarse.Gradient" if r == 0 else "post.Gradient",
+             "post_steps": [float(the_plan.pre + j) for j in range(1, the_plan.post + 1)],
+             "time_shift": -0.25 * (the_plan.pre + the_plan.post)}
+        if r > 0:
+            p["inv_span"], p["span_shift"] = multiscale.level_blend(the_plan, level)
+        child = p
+    return child
+
+
+def descriptor_params(iterations, shape=None):
+    """Build parameters of the descriptor group: the explicit step count on
+    4.5, the multiscale plan of ``iterations`` steps on 5.x."""
+    if float(iterations) < 0:
+        raise ValueError("iterations must be >= 0; got %r" % iterations)
+    if not pyramid_supported():
+        return {"mode": "explicit", "steps": int(round(float(iterations)))}
+    from ...core import multiscale
+    pl = multiscale.plan(float(iterations), shape=shape)
+    return {"mode": "pyramid", "iterations": float(iterations), "iterations_or_one": max(float(iterations), 1e-6),
+            "pyramid": pyramid_params(pl)}
 
 
 def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink"):
@@ -56,8 +92,8 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink"):
     }
 
 
-def ensure_descriptor_group(steps):
-    return node_builder.ensure_group(DESCRIPTOR, params=descriptor_params(steps))
+def ensure_descriptor_group(iterations, shape=None):
+    return node_builder.ensure_group(DESCRIPTOR, params=descriptor_params(iterations, shape))
 
 
 def ensure_lines_group(kind, samples=4, steps=0, colour="fixed", mode="ink"):

@@ -259,16 +259,26 @@ def _height_100(scene):
     return int(scene.render.resolution_y)
 
 
+def _build_size(scene):
+    """(width, height) the groups are built for: the render's size at its
+    percentage, never below 100 % (a preview at 50 % asks the same levels
+    for a quarter of the time; a 200 % render gets the levels it needs, so
+    no frame size is silently under-diffused)."""
+    f = max(1.0, scene.render.resolution_percentage / 100.0)
+    return (max(1, int(round(scene.render.resolution_x * f))),
+            max(1, int(round(scene.render.resolution_y * f))))
+
+
 def descriptor_values(scene):
-    """(build steps, {input: value}) of the descriptor node."""
+    """(build iterations, build shape (H, W), {input: value}) of the descriptor node."""
     settings = descriptor_frames.DescriptorSettings.from_scene(scene)
-    settings.pixel_scale = 1.0
-    h = _height_100(scene)
-    steps = settings.iterations_for(h)
-    return steps, {"Foreshortening": settings.foreshortening, "Iterations": float(steps),
-                   "Reference Height": float(h),
-                   "Silhouette Threshold": core_descriptor.DEFAULT_SILHOUETTE_THRESHOLD,
-                   "Crease Angle": core_descriptor.DEFAULT_CREASE_ANGLE}
+    W, H = _build_size(scene)
+    settings.pixel_scale = H / float(_height_100(scene))
+    steps = settings.iterations_for(H)
+    return steps, (H, W), {"Foreshortening": settings.foreshortening, "Iterations": float(steps),
+                           "Reference Height": float(H),
+                           "Silhouette Threshold": core_descriptor.DEFAULT_SILHOUETTE_THRESHOLD,
+                           "Crease Angle": core_descriptor.DEFAULT_CREASE_ANGLE}
 
 
 def _linear(c):
@@ -554,6 +564,7 @@ def signature(scene):
     line layers, render height), as a string: equal signatures, equal node values."""
     st = scene.expressive
     parts = [st.foreshortening, st.iterations, st.descriptor_scale, scene.render.resolution_y,
+             scene.render.resolution_x, max(100, scene.render.resolution_percentage),
              st.importance_mode, st.focus_distance, st.focus_falloff,
              st.importance_image.name if st.importance_image else None,
              st.deferred_style, sorted(deferred_values(st).items())]
@@ -634,15 +645,15 @@ def _sync(scene, tree, out, rl):
     frame = _frame(tree)
     anchor = _anchor(tree, out, frame, rl.outputs["Image"])
 
-    steps, dvalues = descriptor_values(scene)
+    steps, shape, dvalues = descriptor_values(scene)
     dnode = next(iter(_ours(tree, "descriptor")), None)
     if dnode is None:
         dnode = _new(tree, 'CompositorNodeGroup', "descriptor")
         dnode.parent = frame
         dnode.location = (rl.location.x + 300, rl.location.y - 400)
-    want = groups.descriptor_params(steps)
+    want = groups.descriptor_params(steps, shape)
     if dnode.node_tree is None or _params_of(dnode.node_tree) != want:
-        _use_group(tree, dnode, groups.ensure_descriptor_group(steps))
+        _use_group(tree, dnode, groups.ensure_descriptor_group(steps, shape))
     dnode.label = "Expressive Descriptor"
     _link(tree, rl.outputs["Normal"], dnode.inputs["Normal"])
     _link(tree, rl.outputs["Depth"], dnode.inputs["Depth"])

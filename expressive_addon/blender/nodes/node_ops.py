@@ -80,7 +80,9 @@ def build_ops(tree, defn, nodes, params, defs, where):
         here = "%s, op %r" % (where, name)
         if name in refs:
             raise node_builder.DefinitionError("%s: the name is used twice" % here)
-        if "params" in opts:
+        if isinstance(opts.get("params"), str):      # "$child": a whole parameter set
+            opts = dict(opts, params=_value(opts["params"], params, here))
+        elif "params" in opts:
             opts = dict(opts, params={k: _value(v, params, here) for k, v in opts["params"].items()})
         if "repeat" in opts:
             refs[name] = _repeat(tree, kind, args, opts, refs, params, defs, here, x)
