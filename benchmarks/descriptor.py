@@ -70,7 +70,14 @@ def main():
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--workers", type=int, default=None,
                     help="threads for compute (default: its own choice)")
+    ap.add_argument("--scales", action="store_true",
+                    help="instead: the multiscale and explicit forms at 0.25-3 %% of the height, "
+                         "1080p and 2160p (issue 18)")
+    ap.add_argument("--no-explicit", action="store_true",
+                    help="with --scales: skip the explicit form (minutes at large scales)")
     args = ap.parse_args()
+    if args.scales:
+        return scales(args)
     kw = {} if args.workers is None else {"workers": args.workers}
     print(f"numpy {np.__version__}, python {sys.version.split()[0]}, "
           f"{os.cpu_count()} CPUs, workers {args.workers or 'default'}, best of {args.repeat}")
@@ -95,6 +102,32 @@ def main():
             else:
                 per = f"{(t - t0) / mp / it:.2f}"
             print(f"{w:>5}x{h:<4} {it:>5} {t:>8.1f} {per:>9} {t / t_copy:>7.1f} {peak:>8.0f}")
+        print(f"{'':>10} copyto (2,{h},{w}) float32: {t_copy:.2f} ms")
+
+
+def scales(args):
+    """Descriptor time at scales given as fractions of the frame height: the
+    multiscale form (the default) beside the explicit one and np.copyto, and
+    the multiscale plan's levels and steps."""
+    from expressive_addon.core import multiscale
+    kw = {} if args.workers is None else {"workers": args.workers}
+    print(f"numpy {np.__version__}, {os.cpu_count()} CPUs, best of {args.repeat}")
+    print(f"{'size':>10} {'scale':>6} {'N':>6} {'levels':>6} {'steps':>5} {'multi ms':>9} "
+          f"{'explicit ms':>11} {'x copy':>7}")
+    for w, h in ((1920, 1080), (3840, 2160)):
+        n, depth = scene(h, w)
+        src = np.ones((2, h, w), np.float32)
+        dst = np.empty_like(src)
+        t_copy = best(lambda: np.copyto(dst, src), args.repeat * 4)
+        for scale in (0.0025, 0.005, 0.01, 0.02, 0.03):
+            N = descriptor.iterations_for_scale(scale, h)
+            pl = multiscale.plan(N, shape=(h, w))
+            tm = best(lambda: descriptor.compute(n, depth, iterations=N, **kw), max(1, args.repeat // 2))
+            te = float("nan")
+            if not args.no_explicit:
+                te = best(lambda: descriptor.compute(n, depth, iterations=N, method="explicit", **kw), 0)
+            print(f"{w:>5}x{h:<4} {scale * 100:>5.2f}% {N:>6} {pl.levels:>6} {pl.steps:>5} {tm:>9.0f} "
+                  f"{te:>11.0f} {tm / t_copy:>7.0f}", flush=True)
         print(f"{'':>10} copyto (2,{h},{w}) float32: {t_copy:.2f} ms")
 
 
