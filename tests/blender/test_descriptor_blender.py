@@ -81,7 +81,9 @@ def test_importance_image_missing_is_a_clear_error(sphere_scene):
 def test_gpu_backend_matches_numpy_on_rendered_passes(sphere_scene):
     scene = sphere_scene('PERSP', 'CYCLES')
     p = passes.render_passes(scene, samples=1)
-    s = descriptor_frames.DescriptorSettings(foreshortening=0.4, iterations=10)
+    # 8 steps: within one level, where the multiscale NumPy form and the gpu
+    # module's explicit steps are the same scheme
+    s = descriptor_frames.DescriptorSettings(foreshortening=0.4, iterations=8)
     ref, used_np, _ = descriptor_frames.compute_with_report(p, s, backend='NUMPY')
     gpu, used, msg = descriptor_frames.compute_with_report(p, s, backend='GPU')
     assert used_np == 'NUMPY' and msg

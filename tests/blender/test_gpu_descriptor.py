@@ -175,7 +175,9 @@ def assert_matches(ref, gpu):
 
 
 def both(normal, depth, **kw):
-    return np_descriptor.compute(normal, depth, **kw), gpu_descriptor.compute(normal, depth, **kw)
+    # the gpu module runs the explicit scheme: compare it with the explicit reference
+    return (np_descriptor.compute(normal, depth, method="explicit", **kw),
+            gpu_descriptor.compute(normal, depth, **kw))
 
 
 # ---------------------------------------------------------------------------
