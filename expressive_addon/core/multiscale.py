@@ -42,9 +42,9 @@ compositor groups built from the same :class:`Plan` compute the same
 numbers: a side of ``n`` pixels gets ``2 ceil(n / 4)`` cells, cell ``i``
 averages pixels ``2i - o`` and ``2i - o + 1`` (clamped) with ``o = (2m -
 n) // 2``, counted from the bottom row (Blender's y is up), and the
-prolongation samples the cells bilinearly at ``u = (x + o - 1/2) / 2`` on
-an even side and ``u = (x + o + 1/2) / 2`` on an odd one (Blender's
-half-pixel shift there, kept so that both paths agree).
+prolongation samples the cells bilinearly at ``u = (x + o - 1/2) / 2``. (A
+node of Blender's that reads a Scale of 2 on an odd side samples it 1.5
+fine pixels further; the compositor groups translate it back.)
 
 **Importance** (thesis 4.3.3, a per-pixel level of detail): pixel p asks
 for ``importance(p) * N`` steps (times ``time_scale``: a frame smaller than
@@ -178,7 +178,7 @@ def _axis_prolong(b, n, axis):
     if m != cells(n):
         raise ValueError(f"a coarse side of {m} cells does not belong to a fine side of {n} pixels")
     o = (2 * m - n) // 2
-    u = (np.arange(n, dtype=np.float64) + o - 0.5 + (n % 2)) / 2.0
+    u = (np.arange(n, dtype=np.float64) + o - 0.5) / 2.0
     i0 = np.floor(u).astype(np.int64)
     f = (u - i0).astype(_F32)
     i1 = np.clip(i0 + 1, 0, m - 1)

@@ -159,12 +159,13 @@ def test_reference_height_rescales_the_steps():
 
 
 @pytest.mark.skipif(not groups.pyramid_supported(), reason="the multiscale groups need 5.x's Scale node")
-@pytest.mark.parametrize("device", ["CPU", "GPU"])
-def test_multiscale_levels_match_numpy(device):
-    """Two levels and a coarsest one (40 steps on 96x80): the compositor's
-    pyramid computes core.multiscale's numbers on both devices."""
-    W, H = 96, 80
-    n, depth, hit = _sphere_maps(W, H, r=32.0)
+@pytest.mark.parametrize("device,size", [("CPU", (96, 80)), ("GPU", (96, 80)), ("CPU", (97, 75))])
+def test_multiscale_levels_match_numpy(device, size):
+    """Two levels and a coarsest one (40 steps): the compositor's pyramid
+    computes core.multiscale's numbers on both devices, on even sides and
+    on odd ones (where Blender's resampling is translated back)."""
+    W, H = size
+    n, depth, hit = _sphere_maps(W, H, r=0.4 * H)
     n = n.copy()
     yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
     n[..., 0] += 0.05 * np.sin(xx / 3.0) * hit          # detail for the diffusion to remove
