@@ -80,8 +80,9 @@ DEFAULT_COARSE_MAX = 8
 MIN_LEVEL_SIZE = 8
 #: Below this, a coarse weight (conductance) counts as no support.
 _EPS = 1e-6
-#: The conductance restriction's power mean: exponent, floor and cut.
-C_POWER = 4.0
+#: The conductance restriction's power mean: exponent (computed by two
+#: squarings), floor and cut.
+C_POWER = 4
 C_FLOOR = 1e-6
 C_CUT = 1e-5
 
@@ -160,15 +161,34 @@ def cells(n):
     return 2 * (-(-int(n) // 4))
 
 
+def _sl(ndim, axis, sl):
+    out = [slice(None)] * ndim
+    out[axis] = sl
+    return tuple(out)
+
+
+def _pad_axis(a, axis, before, after):
+    """``a`` with ``before`` / ``after`` copies of its first / last slice along ``axis``."""
+    if not before and not after:
+        return a
+    n = a.shape[axis]
+    shape = list(a.shape)
+    shape[axis] = n + before + after
+    out = np.empty(shape, a.dtype)
+    out[_sl(a.ndim, axis, slice(before, before + n))] = a
+    if before:
+        out[_sl(a.ndim, axis, slice(0, before))] = a[_sl(a.ndim, axis, slice(0, 1))]
+    if after:
+        out[_sl(a.ndim, axis, slice(before + n, None))] = a[_sl(a.ndim, axis, slice(n - 1, n))]
+    return out
+
+
 def _axis_restrict(a, axis):
     n = a.shape[axis]
     m = cells(n)
     o = (2 * m - n) // 2
-    i = np.arange(m)
-    i0 = np.clip(2 * i - o, 0, n - 1)
-    i1 = np.clip(2 * i - o + 1, 0, n - 1)
-    out = np.take(a, i0, axis=axis)
-    out += np.take(a, i1, axis=axis)
+    p = _pad_axis(a, axis, o, 2 * m - n - o)          # cell i = pixels 2i, 2i + 1 of p
+    out = np.add(p[_sl(a.ndim, axis, slice(0, 2 * m, 2))], p[_sl(a.ndim, axis, slice(1, 2 * m, 2))])
     out *= _F32(0.5)
     return out
 
@@ -178,20 +198,24 @@ def _axis_prolong(b, n, axis):
     if m != cells(n):
         raise ValueError(f"a coarse side of {m} cells does not belong to a fine side of {n} pixels")
     o = (2 * m - n) // 2
-    u = (np.arange(n, dtype=np.float64) + o - 0.5) / 2.0
-    i0 = np.floor(u).astype(np.int64)
-    f = (u - i0).astype(_F32)
-    i1 = np.clip(i0 + 1, 0, m - 1)
-    i0 = np.clip(i0, 0, m - 1)
-    shape = [1] * b.ndim
-    shape[axis] = n
-    f = f.reshape(shape)
-    lo = np.take(b, i0, axis=axis)
-    hi = np.take(b, i1, axis=axis)
-    hi -= lo
-    hi *= f
-    lo += hi
-    return lo
+    nd = b.ndim
+    # position k = x + o on the 2m grid: cell k // 2, with a quarter of the
+    # cell before it (k even) or after it (k odd): u = (k - 1/2) / 2, clamped
+    shape = list(b.shape)
+    shape[axis] = 2 * m
+    full = np.empty(shape, _F32)
+    even = full[_sl(nd, axis, slice(0, 2 * m, 2))]
+    odd = full[_sl(nd, axis, slice(1, 2 * m, 2))]
+    np.multiply(b, _F32(0.75), out=even)
+    np.copyto(odd, even)
+    q = b * _F32(0.25)
+    even[_sl(nd, axis, slice(1, m))] += q[_sl(nd, axis, slice(0, m - 1))]
+    even[_sl(nd, axis, slice(0, 1))] += q[_sl(nd, axis, slice(0, 1))]
+    odd[_sl(nd, axis, slice(0, m - 1))] += q[_sl(nd, axis, slice(1, m))]
+    odd[_sl(nd, axis, slice(m - 1, m))] += q[_sl(nd, axis, slice(m - 1, m))]
+    if o == 0 and n == 2 * m:
+        return full
+    return np.ascontiguousarray(full[_sl(nd, axis, slice(o, o + n))])
 
 
 def restrict(a):
@@ -220,9 +244,13 @@ def restrict_conductance(c):
     silhouette weight takes its lowest conductance, where a mean would let
     the coarse level diffuse across it."""
     q = np.maximum(np.asarray(c, _F32), _F32(C_FLOOR))
-    q **= _F32(-C_POWER)
+    np.divide(_F32(1.0), q, out=q)
+    q *= q
+    q *= q                                   # c^-4
     r = restrict(q)
-    r **= _F32(-1.0 / C_POWER)
+    np.divide(_F32(1.0), r, out=r)
+    np.sqrt(r, out=r)
+    np.sqrt(r, out=r)                        # (mean c^-4)^(-1/4)
     r[r < _F32(C_CUT)] = 0.0
     return r
 
@@ -235,9 +263,10 @@ def diffuse(grad, conductance, the_plan, *, importance=None, time_scale=1.0, wor
     """Diffuse ``grad`` ((C, H, W) or (H, W) float32) with ``conductance``
     ((H, W) in [0, 1]) following ``the_plan`` (:func:`plan`); returns a new
     array of the same shape. ``importance`` ((H, W) in [0, 1], optional): the
-    fraction of the plan's steps each pixel asks for. ``time_scale`` in
-    [0, 1] multiplies every time step (a frame smaller than the one the plan
-    was made for: the compositor's viewport)."""
+    fraction of the plan's time each pixel asks for. ``time_scale`` in
+    [0, 1] scales every pixel's time (a frame smaller than the one the plan
+    was made for, such as the compositor's viewport): the plan's levels are
+    then gated per pixel, as for importance."""
     from . import descriptor as _desc
 
     g = np.array(grad, _F32, copy=True)
@@ -251,10 +280,9 @@ def diffuse(grad, conductance, the_plan, *, importance=None, time_scale=1.0, wor
     if not math.isfinite(s) or s < 0 or s > 1:
         raise ValueError(f"time_scale must be in [0, 1]; got {time_scale!r}")
     # Every pixel's time, in fine steps of 1/4: the plan's, times its
-    # importance, times the time scale. A smaller time than the plan's is
-    # reached with the plan's own levels, gated per pixel (see _level).
+    # importance, times the time scale (a plain number when it is uniform).
     if importance is None:
-        t = np.full(c.shape, _F32(s * the_plan.iterations), _F32)
+        t = float(s * the_plan.iterations)
     else:
         imp = np.asarray(importance)
         if imp.shape != c.shape:
@@ -280,6 +308,9 @@ def _steps(g, c, n, first, t, dt, workers, desc):
     pixel p takes step j only where its time ``t(p) + 1/2 > j``."""
     if n <= 0 or dt <= 0:
         return g
+    if np.ndim(t) == 0:
+        k = min(n, int(math.floor(float(t) + 0.5 - (first - 1))))
+        return desc.diffuse(g, c, k, step=dt, workers=workers) if k > 0 else g
     counts = np.floor(t + _F32(0.5 - (first - 1))).astype(np.int32)
     if counts.max() <= 0:
         return g
@@ -291,31 +322,52 @@ def _steps(g, c, n, first, t, dt, workers, desc):
 def _level(g, c, t, pl, level, workers, desc):
     if level >= pl.levels:
         # the coarsest level's steps are of coarse_dt: count the time in them
-        return _steps(g, c, pl.coarse_steps, 1, t * _F32(0.25 / pl.coarse_dt), pl.coarse_dt,
+        return _steps(g, c, pl.coarse_steps, 1, t * (0.25 / pl.coarse_dt), pl.coarse_dt,
                       workers, desc)
-    dt = 0.25
-    _steps(g, c, pl.pre, 1, t, dt, workers, desc)
-    H, W = c.shape
-    # restriction
+    _steps(g, c, pl.pre, 1, t, 0.25, workers, desc)
+    C, H, W = g.shape
+    # restriction: (c g, c) in one pass; the conductance by its power mean
+    packed = np.empty((C + 1, H, W), _F32)
+    np.multiply(g, c, out=packed[:C])
+    packed[C] = c
+    r = restrict(packed)
+    gc = np.zeros((C, r.shape[1], r.shape[2]), _F32)
+    np.divide(r[:C], r[C], out=gc, where=r[C] > _EPS)
+    del packed, r
     cc = restrict_conductance(c)
-    num = restrict(g * c)
-    den = restrict(c)
-    gc = np.divide(num, den, out=np.zeros_like(num), where=den > _EPS)
-    tc = restrict(t)
-    tc -= _F32(pl.pre + pl.post)
-    tc *= _F32(0.25)
+    if np.ndim(t) == 0:
+        tc = (float(t) - (pl.pre + pl.post)) * 0.25
+    else:
+        tc = restrict(t)
+        tc -= _F32(pl.pre + pl.post)
+        tc *= _F32(0.25)
     uc = _level(gc, cc, tc, pl, level + 1, workers, desc)
-    # prolongation, weighted by the coarse conductance
-    pnum = prolong(uc * cc, (H, W))
-    pden = prolong(cc, (H, W))
-    up = np.divide(pnum, pden, out=np.zeros_like(pnum), where=pden > _EPS)
-    gate = ((pden > _EPS) & (c > 0)).astype(_F32)
+    # prolongation of (cc u, cc) in one pass: bilinear, weighted by the coarse conductance
+    packed = np.empty((C + 1,) + cc.shape, _F32)
+    np.multiply(uc, cc, out=packed[:C])
+    packed[C] = cc
+    p = prolong(packed, (H, W))
+    pden = p[C]
+    up = p[:C]
+    np.divide(up, pden, out=up, where=pden > _EPS)
+    gate = (pden > _EPS) & (c > 0)
     inv, shift = level_blend(pl, level)
-    w = t * _F32(inv)
-    w += _F32(shift)
-    gate *= np.clip(w, 0.0, 1.0)
-    up -= g
-    up *= gate
-    g += up
-    _steps(g, c, pl.post, pl.pre + 1, t, dt, workers, desc)
+    if np.ndim(t) == 0:
+        w = min(max(float(t) * inv + shift, 0.0), 1.0)
+        if w <= 0.0:
+            gate = None
+        else:
+            gate = gate.astype(_F32)
+            if w < 1.0:
+                gate *= _F32(w)
+    else:
+        w = t * _F32(inv)
+        w += _F32(shift)
+        gate = gate * np.clip(w, 0.0, 1.0)
+    if gate is not None:
+        up -= g
+        up *= gate
+        g += up
+    del p, up
+    _steps(g, c, pl.post, pl.pre + 1, t, 0.25, workers, desc)
     return g
