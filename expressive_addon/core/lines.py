@@ -111,7 +111,7 @@ class Profiles:
 
 
 def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
-             iterations=0, eps=0.01, step=0.25, workers=None):
+             iterations=0, eps=0.01, step=0.25, workers=None, method="multiscale"):
     """Height and direction fields (h, theta) of one line type (table 7.1).
 
     kind : one of :data:`KINDS`
@@ -139,12 +139,18 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
         ridges and valleys, whose scale is the descriptor's own ``iterations``.
     workers : int >= 1 or None (all cores, at most 8): threads of the
         diffusion; the result does not depend on it, bit for bit.
+    method : "multiscale" (default) or "explicit"
+        The diffusion's form, as :func:`descriptor.compute`'s: the pyramid
+        of :mod:`core.multiscale` (the compositor's lines groups run the
+        same), or the thesis's explicit steps (the reference).
 
     Returns h (H, W) float32 >= 0 for gradient kinds, theta (H, W, 2) float32
     unit (x right, y up), zero where h has no direction or on background.
     """
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}; got {kind!r}")
+    if method not in ("multiscale", "explicit"):
+        raise ValueError(f"method must be 'multiscale' or 'explicit'; got {method!r}")
     iterations = _desc._check_int(iterations, "iterations")
     if kind in ("ridge", "valley", "inflection"):
         if descriptor is None:
@@ -162,7 +168,7 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
         g = _sobel_xy(H_)
         g *= valid
         cond = np.asarray(descriptor.conductance, _F32)
-        return _finish(g, cond, iterations, step, valid, workers)
+        return _finish(g, cond, iterations, step, valid, workers, method)
 
     if kind == "contour":
         if depth is None:
@@ -176,7 +182,7 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
             far = 1.0
         d = np.where(valid, d, far).astype(_F32)
         g = _sobel_xy(d)
-        return _finish(g, None, iterations, step, None, workers)
+        return _finish(g, None, iterations, step, None, workers, method)
 
     if kind == "surface_edge":
         if normal is None:
@@ -197,7 +203,7 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
         cond = None
         if depth is not None and iterations > 0:
             cond = _depth_conductance(d, valid)
-        return _finish(g, cond, iterations, step, valid, workers)
+        return _finish(g, cond, iterations, step, valid, workers, method)
 
     # luminance_edge
     if luminance is None:
@@ -210,7 +216,7 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
     valid = np.isfinite(lum)
     lum = np.where(valid, lum, 0).astype(_F32)
     g = _sobel_xy(lum)
-    return _finish(g, None, iterations, step, valid, workers)
+    return _finish(g, None, iterations, step, valid, workers, method)
 
 
 def singularity(theta, *, depth=None, video=False,
@@ -847,12 +853,18 @@ def _sobel_xy(a):
     return np.stack((dcol, -drow)).astype(_F32)
 
 
-def _finish(g, conductance, iterations, step, valid, workers=None):
+def _finish(g, conductance, iterations, step, valid, workers=None, method="multiscale"):
     if iterations > 0:
         if conductance is None:
             conductance = np.ones(g.shape[1:], _F32) if valid is None else valid.astype(_F32)
-        _desc.diffuse(g, np.asarray(conductance, _F32), iterations, step=step,
-                      workers=_resolve_workers(workers))
+        if method == "multiscale":
+            from . import multiscale
+            pl = multiscale.plan(iterations * step / 0.25, shape=g.shape[1:])
+            g = multiscale.diffuse(g, np.asarray(conductance, _F32), pl,
+                                   workers=_resolve_workers(workers))
+        else:
+            _desc.diffuse(g, np.asarray(conductance, _F32), iterations, step=step,
+                          workers=_resolve_workers(workers))
     h = np.sqrt(g[0] * g[0] + g[1] * g[1])
     theta = _unit_planes(g[0], g[1], valid, n=h)
     if valid is not None:

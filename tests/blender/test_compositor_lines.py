@@ -81,7 +81,8 @@ def test_lines_group_refuses_4_5_clearly():
 @pytest.mark.parametrize("kind,iterations,device", [
     ("contour", 0, 'CPU'), ("contour", 3, 'CPU'), ("surface_edge", 2, 'CPU'),
     ("luminance_edge", 2, 'CPU'), ("ridge", 0, 'CPU'), ("valley", 0, 'CPU'), ("inflection", 2, 'CPU'),
-    ("contour", 3, 'GPU'), ("ridge", 0, 'GPU')])     # 'GPU': what the viewport compositor runs
+    ("contour", 3, 'GPU'), ("ridge", 0, 'GPU'),      # 'GPU': what the viewport compositor runs
+    ("contour", 40, 'CPU'), ("surface_edge", 40, 'GPU')])   # the multiscale levels (core.multiscale)
 def test_profiles_and_ink_match_numpy(kind, iterations, device):
     n, depth, img = _scene_maps()
     k = 4
@@ -92,7 +93,7 @@ def test_profiles_and_ink_match_numpy(kind, iterations, device):
               "Valid": desc.valid.astype(np.float32)}
     outs = ["Offset", "Height", "Curvature", "Profile Valid"]
     res = ce.evaluate(groups.LINES, inputs, outs, size=(W, H), camera=True, device=device,
-                      params=groups.lines_params(kind, k, iterations),
+                      params=groups.lines_params(kind, k, iterations, shape=(H, W)),
                       values={"Iterations": float(iterations), "Size": 2.5})
     pv = res["Profile Valid"] > 0.5
     both = pv & p.valid

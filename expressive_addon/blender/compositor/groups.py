@@ -71,8 +71,11 @@ def descriptor_params(iterations, shape=None):
             "pyramid": pyramid_params(pl)}
 
 
-def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink"):
-    """Build parameters of one line layer's group."""
+def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=None):
+    """Build parameters of one line layer's group: ``steps`` diffusion steps
+    of its height field (run as the multiscale plan of ``core.multiscale``
+    for a frame of ``shape`` (H, W); ridges and valleys take the
+    descriptor's)."""
     if mode not in MODES:
         raise ValueError("mode must be one of %s; got %r" % (", ".join(MODES), mode))
     if kind not in KINDS:
@@ -81,14 +84,17 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink"):
         raise ValueError("colour must be one of %s; got %r" % (", ".join(COLOURS), colour))
     k = int(samples)
     P = core_lines.cubic_fit_weights(k)
+    from ...core import multiscale
     steps = int(steps) if kind not in ("ridge", "valley") else 0
+    shape = None if shape is None else [int(shape[0]), int(shape[1])]
     return {
         "kind": kind, "colour": colour, "mode": mode, "samples": k, "samples_plus_one": float(k + 1),
         "samples_plus_eps": float(k) + 1e-6, "taps": 2 * k + 1,
         "tap_u": [float(u) for u in range(-k, k + 1)],
         "tap_a": [float(v) for v in P[0]], "tap_b": [float(v) for v in P[1]],
         "tap_c": [float(v) for v in P[2]], "tap_d": [float(v) for v in P[3]],
-        "steps": steps, "steps_or_one": float(max(steps, 1)), "steps_plus_one": float(steps + 1),
+        "steps": steps, "iterations": float(steps), "iterations_or_one": float(max(steps, 1e-6)),
+        "pyramid": pyramid_params(multiscale.plan(steps, shape=shape)), "shape": shape,
     }
 
 
@@ -96,8 +102,8 @@ def ensure_descriptor_group(iterations, shape=None):
     return node_builder.ensure_group(DESCRIPTOR, params=descriptor_params(iterations, shape))
 
 
-def ensure_lines_group(kind, samples=4, steps=0, colour="fixed", mode="ink"):
+def ensure_lines_group(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=None):
     if not lines_supported():
         raise RuntimeError("the compositor lines need Blender 5.x (4.5's compositor has no bilinear "
                            "displacement); on %s use the Python lines stage" % bpy.app.version_string)
-    return node_builder.ensure_group(LINES, params=lines_params(kind, samples, steps, colour, mode))
+    return node_builder.ensure_group(LINES, params=lines_params(kind, samples, steps, colour, mode, shape))

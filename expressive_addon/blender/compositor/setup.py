@@ -289,10 +289,10 @@ def _linear(c):
 def layer_values(scene, layer):
     """(build params, {input: value}) of one line layer's node."""
     spec = layer.to_spec()
-    h = _height_100(scene)
-    steps = spec.effective_iterations(h, 1.0)
+    W, h = _build_size(scene)
+    steps = spec.effective_iterations(h, h / float(_height_100(scene)))
     colour = {'RENDER': "render", 'RAMP': "ramp"}.get(layer.color_source, "fixed")
-    params = groups.lines_params(layer.kind, layer.samples, steps, colour, layer.mode)
+    params = groups.lines_params(layer.kind, layer.samples, steps, colour, layer.mode, (h, W))
     ref = spec.reference_height
     values = {"Iterations": float(params["steps"]), "Reference Height": float(h),
               "Threshold": float(spec.threshold) * ref,
@@ -682,7 +682,7 @@ def _sync(scene, tree, out, rl):
         if node.node_tree is None or _params_of(node.node_tree) != params:
             _use_group(tree, node, groups.ensure_lines_group(params["kind"], params["samples"],
                                                              params["steps"], params["colour"],
-                                                             params["mode"]))
+                                                             params["mode"], params["shape"]))
         node.label = "Expressive Lines: %s" % layer.name
         node.location = (out.location.x - 260 * (len(layers) - i) - 40, out.location.y - 500)
         _set_inputs(node, values)
