@@ -31,6 +31,9 @@ class EXPRESSIVE_OT_setup_compositing(bpy.types.Operator):
         self.report({'INFO'}, "Expressive compositing: descriptor and %d line node(s) in %s%s" % (
             len(res["lines"]), "a new compositor tree" if res["created"] else "your compositor tree",
             "; viewport compositor on in %d view(s)" % res["views"] if res["views"] else ""))
+        if res.get("views_off"):
+            self.report({'INFO'}, "%d 3D view(s) left without the viewport compositor: %s"
+                        % (res["views_off"], setup.NO_PASSES_WHY))
         return {'FINISHED'}
 
 
@@ -77,6 +80,9 @@ class EXPRESSIVE_PT_compositing(_RenderPanel, bpy.types.Panel):
         for level, msg in problems:
             col.label(text=msg if len(msg) < 90 else msg[:87] + "...",
                       icon='ERROR' if level == 'ERROR' else 'INFO')
+        if on and setup.cycles_views(scene):
+            col.label(text="Cycles views: no live lines (no Cycles passes in the viewport; F12 "
+                           "has them)", icon='INFO')
         others = setup.sharing(scene)
         if others:              # a 5.x tree used by several scenes: one of them drives it
             col.label(text="Tree shared with %s: only the scene that set it up drives its "

@@ -398,6 +398,7 @@ def test_remove_turns_off_what_setup_turned_on():
     views = list(setup._views())
     for _, space in views:
         space.shading.use_compositor = 'DISABLED'
+        space.shading.type = 'MATERIAL'          # EEVEE: a view that gets passes
     tree, out, rl = _user_tree(sc)
     setup.setup(sc)
     assert vl.use_pass_normal and vl.use_pass_z and vl.use_pass_diffuse_direct

@@ -535,7 +535,7 @@ def setup(scene):
     scene[SCENE_KEY] = 1            # set up only once the nodes are all in
     tree[SIGNATURE_KEY] = signature(scene)
     result["created"] = created
-    result["views"] = enable_viewport_compositor(scene)
+    result["views"], result["views_off"] = enable_viewport_compositor(scene)
     result["warnings"] = [m for level, m in check(scene) if level == 'WARNING']
     return result
 
@@ -852,18 +852,46 @@ def _views():
                     yield "%s/%d" % (win.screen.name, a), space
 
 
+def view_gets_passes(scene, space):
+    """Whether a 3D view's viewport compositor receives render passes: only
+    EEVEE gives them (Blender's manual: for other engines the passes are
+    empty), so Material Preview, or Rendered with EEVEE as the engine."""
+    kind = space.shading.type
+    return kind == 'MATERIAL' or (kind == 'RENDERED' and scene is not None
+                                  and scene.render.engine == compat.EEVEE)
+
+
+#: Why a view was left without the viewport compositor (the operator's report, the panel).
+NO_PASSES_WHY = ("the viewport compositor gets render passes only from EEVEE: switch the view to "
+                 "Material Preview (or Rendered with EEVEE) and run Set Up again to see the lines "
+                 "live; every final render (F12, farms) has them")
+
+
 def enable_viewport_compositor(scene=None):
-    """Turn the viewport compositor on in every open 3D view (EEVEE shows the
-    lines live there), noting on ``scene`` what it was for :func:`remove`.
-    Returns how many views were changed."""
-    n = 0
+    """Turn the viewport compositor on in the open 3D views that give it
+    passes (:func:`view_gets_passes`), noting on ``scene`` what each was for
+    :func:`remove`. A view that gets no passes (Solid, Cycles) is left as it
+    is: our nodes would run there on empty passes, at every redraw, for
+    nothing. Returns (views turned on, views left off)."""
+    n = off = 0
     for key, space in _views():
+        if not view_gets_passes(scene, space):
+            off += space.shading.use_compositor != 'ALWAYS'
+            continue
         if space.shading.use_compositor != 'ALWAYS':
             if scene is not None:
                 _note(scene, "views", [key, space.shading.use_compositor])
             space.shading.use_compositor = 'ALWAYS'
             n += 1
-    return n
+    return n, off
+
+
+def cycles_views(scene):
+    """Open 3D views that show Cycles (Rendered) with the viewport compositor on:
+    it gets no passes there, so it draws no lines (the panel says so)."""
+    return [key for key, space in _views()
+            if space.shading.type == 'RENDERED' and scene.render.engine != compat.EEVEE
+            and space.shading.use_compositor != 'DISABLED']
 
 
 def _pass_in_use(tree, flag):
