@@ -423,3 +423,22 @@ def remove_handlers(handlers, exit_hooks):
             lst.remove(h)
     while exit_hooks:
         atexit.unregister(exit_hooks.pop())
+
+
+# --------------------------------------------------------------------------
+# Grease Pencil (v3 on both lines)
+
+def grease_pencil_data():
+    """The ``bpy.data`` collection of Grease Pencil (v3) data blocks: 4.5 keeps
+    the legacy GP (annotations) in ``bpy.data.grease_pencils`` and names the v3
+    data ``grease_pencils_v3``; 5.x has v3 as ``bpy.data.grease_pencils`` (and
+    annotations in ``bpy.data.annotations``). The v3 Python API itself
+    (layers.new, frames.new, drawing.add_strokes, drawing.attributes, object
+    type 'GREASEPENCIL') is the same on 4.5.15 and 5.2.3."""
+    if hasattr(bpy.data, "grease_pencils_v3"):
+        return bpy.data.grease_pencils_v3
+    return bpy.data.grease_pencils
+
+
+#: Object type of Grease Pencil (v3) objects, on 4.5 and 5.x alike.
+GREASE_PENCIL_OBJECT = 'GREASEPENCIL'
