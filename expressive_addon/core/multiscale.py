@@ -30,6 +30,17 @@ One level (:func:`diffuse`, recursively):
 5. ``post`` explicit steps on this level, with this level's conductance (the
    fine barriers, exactly), which also smooth the interpolation.
 
+The explicit steps (:func:`_steps`) are Perona-Malik steps on the 3x3
+binomial stencil with the edge conductance ``sqrt(c_p c_q)``:
+``g' = g + a (S(a g) - g S(a))``, ``a = sqrt(c)``, S the binomial filter.
+An edge that touches a barrier pixel (c = 0) is shut, as with the explicit
+form's ``min(c_p, c_q)``; written this way a step is one 3x3 filter of a
+packed image, which Blender's compositor runs as one Filter node (four
+neighbour reads cost four full-frame resamplings there: 40 ms each at
+1080p on this machine). Against the 4-neighbour ``min`` scheme it changes
+k1 and k2 by well under 1 % on the demos (measured on relief, wavy and
+scan at 1080p).
+
 The coarsest level runs ``k <= coarse_max`` steps, with a time step chosen
 so that the total time is exactly that of ``N`` explicit steps of 1/4.
 Work: ``(pre + post)`` steps per pixel on every level, 4/3 of the fine
@@ -303,28 +314,75 @@ def level_blend(pl, level):
     return inv, -(pl.pre + pl.post) * inv
 
 
-def _steps(g, c, n, first, t, dt, workers, desc):
-    """``n`` explicit steps numbered from ``first`` (1-based), in place;
-    pixel p takes step j only where its time ``t(p) + 1/2 > j``."""
+def binomial(x):
+    """The 3x3 binomial filter [1 2 1]^T [1 2 1] / 16 over the last two axes,
+    edge-replicated: Blender's compositor Filter node, type Soften."""
+    x = np.asarray(x, _F32)
+    y = np.empty_like(x)
+    # rows: [1 2 1] / 4
+    y[..., 1:-1, :] = x[..., :-2, :] + x[..., 2:, :]
+    y[..., 0, :] = x[..., 0, :] + x[..., min(1, x.shape[-2] - 1), :]
+    y[..., -1, :] = x[..., -1, :] + x[..., max(x.shape[-2] - 2, 0), :]
+    y += x
+    y += x
+    z = np.empty_like(y)
+    z[..., :, 1:-1] = y[..., :, :-2] + y[..., :, 2:]
+    z[..., :, 0] = y[..., :, 0] + y[..., :, min(1, y.shape[-1] - 1)]
+    z[..., :, -1] = y[..., :, -1] + y[..., :, max(y.shape[-1] - 2, 0)]
+    z += y
+    z += y
+    z *= _F32(1.0 / 16.0)
+    return z
+
+
+def step_weights(c):
+    """(a, S(a)) of a level: ``a = sqrt(c)`` and its binomial filter."""
+    a = np.sqrt(np.maximum(np.asarray(c, _F32), _F32(0.0)))
+    return a, binomial(a)
+
+
+def _steps(g, a, sa, n, first, t, dt):
+    """``n`` steps numbered from ``first`` (1-based), in place, of
+
+        g' = g + (dt / 1/4) a (S(a g) - g S(a)),
+
+    S the binomial filter (:func:`binomial`), i.e. the flux
+    ``k_q sqrt(c_p c_q) (g_q - g_p)`` from each of the 8 neighbours q with
+    the binomial weights k_q: an explicit Perona-Malik step on the 3x3
+    binomial stencil, which spreads as far as a 4-neighbour step of ``dt``
+    and is stable for ``dt <= 1/4``. A pixel with c = 0 neither gives nor
+    takes. (The compositor's Filter node clamps negatives: it filters the
+    positive and negative parts of ``a g`` apart, which is the same sum.)
+    Pixel p takes step j only where its time ``t(p) + 1/2 > j``."""
     if n <= 0 or dt <= 0:
         return g
+    lam = _F32(dt / 0.25)
     if np.ndim(t) == 0:
         k = min(n, int(math.floor(float(t) + 0.5 - (first - 1))))
-        return desc.diffuse(g, c, k, step=dt, workers=workers) if k > 0 else g
-    counts = np.floor(t + _F32(0.5 - (first - 1))).astype(np.int32)
-    if counts.max() <= 0:
-        return g
-    if counts.min() >= n:
-        counts = None
-    return desc.diffuse(g, c, n, counts=counts, step=dt, workers=workers)
+        on = None
+    else:
+        k = n
+        j0 = _F32(first - 0.5)
+    x = np.empty_like(g)
+    for i in range(k):
+        np.multiply(g, a, out=x)
+        d = binomial(x)
+        d -= g * sa
+        d *= a
+        if np.ndim(t) == 0:
+            d *= lam
+        else:
+            d *= (t > (j0 + i)).astype(_F32) * lam
+        g += d
+    return g
 
 
 def _level(g, c, t, pl, level, workers, desc):
+    a, sa = step_weights(c)
     if level >= pl.levels:
         # the coarsest level's steps are of coarse_dt: count the time in them
-        return _steps(g, c, pl.coarse_steps, 1, t * (0.25 / pl.coarse_dt), pl.coarse_dt,
-                      workers, desc)
-    _steps(g, c, pl.pre, 1, t, 0.25, workers, desc)
+        return _steps(g, a, sa, pl.coarse_steps, 1, t * (0.25 / pl.coarse_dt), pl.coarse_dt)
+    _steps(g, a, sa, pl.pre, 1, t, 0.25)
     C, H, W = g.shape
     # restriction: (c g, c) in one pass; the conductance by its power mean
     packed = np.empty((C + 1, H, W), _F32)
@@ -369,5 +427,5 @@ def _level(g, c, t, pl, level, workers, desc):
         up *= gate
         g += up
     del p, up
-    _steps(g, c, pl.post, pl.pre + 1, t, 0.25, workers, desc)
+    _steps(g, a, sa, pl.post, pl.pre + 1, t, 0.25)
     return g
