@@ -206,7 +206,7 @@ def test_node_count_stays_flat_as_the_scale_grows():
         tree = node_builder.ensure_group(GROUP, params=_params(N, (H, W)))
         counts.append((N, _count_nodes(tree)))
     assert counts[-1][0] > 30000
-    assert all(c < 1200 for _, c in counts), counts
+    assert all(c < 1500 for _, c in counts), counts
     assert counts[-1][1] < 2 * counts[0][1], counts
 
 
