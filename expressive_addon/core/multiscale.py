@@ -300,7 +300,15 @@ def diffuse(grad, conductance, the_plan, *, importance=None, time_scale=1.0, wor
             raise ValueError(f"importance must have shape {c.shape}; got {imp.shape}")
         t = np.nan_to_num(np.asarray(imp, _F32), nan=0.0, posinf=1.0, neginf=0.0)
         t = np.clip(t, 0.0, 1.0) * _F32(s * the_plan.iterations)
-    out = _level(g, c, t, the_plan, 0, workers, _desc)
+    pool = None
+    if workers and int(workers) > 1 and c.size >= 1 << 17:
+        from concurrent.futures import ThreadPoolExecutor
+        pool = ThreadPoolExecutor(int(workers))
+    try:
+        out = _level(g, c, t, the_plan, 0, workers, _desc, pool)
+    finally:
+        if pool is not None:
+            pool.shutdown()
     return out[0] if squeeze else out
 
 
@@ -341,7 +349,7 @@ def step_weights(c):
     return a, binomial(a)
 
 
-def _steps(g, a, sa, n, first, t, dt):
+def _steps(g, a, sa, n, first, t, dt, pool=None):
     """``n`` steps numbered from ``first`` (1-based), in place, of
 
         g' = g + (dt / 1/4) a (S(a g) - g S(a)),
@@ -359,30 +367,87 @@ def _steps(g, a, sa, n, first, t, dt):
     lam = _F32(dt / 0.25)
     if np.ndim(t) == 0:
         k = min(n, int(math.floor(float(t) + 0.5 - (first - 1))))
-        on = None
     else:
         k = n
-        j0 = _F32(first - 0.5)
+    if k <= 0:
+        return g
+    C, H, W = g.shape
     x = np.empty_like(g)
-    for i in range(k):
-        np.multiply(g, a, out=x)
-        d = binomial(x)
-        d -= g * sa
-        d *= a
+    wa = a * lam                                  # a (dt / 1/4), once per call
+    bands = _bands(H, pool)
+
+    def products(rows):
+        r0, r1 = rows
+        np.multiply(g[:, r0:r1], a[r0:r1], out=x[:, r0:r1])
+
+    def update(rows, i):
+        r0, r1 = rows
+        h0, h1 = max(r0 - 1, 0), min(r1 + 1, H)
+        d = binomial_rows(x[:, h0:h1], r0 - h0, r1 - h0, top=r0 == 0, bottom=r1 == H)
+        gs = g[:, r0:r1] * sa[r0:r1]
+        d -= gs
         if np.ndim(t) == 0:
-            d *= lam
+            d *= wa[r0:r1]
         else:
-            d *= (t > (j0 + i)).astype(_F32) * lam
-        g += d
+            d *= wa[r0:r1] * (t[r0:r1] > _F32(first - 0.5 + i))
+        g[:, r0:r1] += d
+
+    for i in range(k):
+        _map(pool, products, bands)
+        _map(pool, lambda rows: update(rows, i), bands)
     return g
 
 
-def _level(g, c, t, pl, level, workers, desc):
+def _bands(H, pool):
+    n = 1 if pool is None else pool._max_workers
+    n = max(1, min(n, H // 16 or 1))
+    cuts = [H * j // n for j in range(n + 1)]
+    return [(cuts[j], cuts[j + 1]) for j in range(n)]
+
+
+def _map(pool, fn, items):
+    if pool is None or len(items) == 1:
+        for it in items:
+            fn(it)
+    else:
+        for _ in pool.map(fn, items):
+            pass
+
+
+def binomial_rows(x, i0, i1, top, bottom):
+    """Rows [i0, i1) of :func:`binomial` of ``x`` (..., h, W), where ``x``
+    holds those rows and at most one row of halo on each side; ``top`` /
+    ``bottom``: the band touches the image's first / last row (edge
+    replication there)."""
+    up = x[..., i0 - 1:i1 - 1, :] if i0 > 0 else None
+    dn = x[..., i0 + 1:i1 + 1, :] if i1 < x.shape[-2] else None
+    mid = x[..., i0:i1, :]
+    y = mid * _F32(2.0)
+    if up is not None and up.shape[-2] == mid.shape[-2]:
+        y += up
+    else:
+        y[..., 1:, :] += mid[..., :-1, :]
+        y[..., :1, :] += mid[..., :1, :] if top else x[..., i0 - 1:i0, :]
+    if dn is not None and dn.shape[-2] == mid.shape[-2]:
+        y += dn
+    else:
+        y[..., :-1, :] += mid[..., 1:, :]
+        y[..., -1:, :] += mid[..., -1:, :] if bottom else x[..., i1:i1 + 1, :]
+    z = y * _F32(2.0)
+    z[..., :, 1:] += y[..., :, :-1]
+    z[..., :, :1] += y[..., :, :1]
+    z[..., :, :-1] += y[..., :, 1:]
+    z[..., :, -1:] += y[..., :, -1:]
+    z *= _F32(1.0 / 16.0)
+    return z
+
+
+def _level(g, c, t, pl, level, workers, desc, pool=None):
     a, sa = step_weights(c)
     if level >= pl.levels:
         # the coarsest level's steps are of coarse_dt: count the time in them
-        return _steps(g, a, sa, pl.coarse_steps, 1, t * (0.25 / pl.coarse_dt), pl.coarse_dt)
-    _steps(g, a, sa, pl.pre, 1, t, 0.25)
+        return _steps(g, a, sa, pl.coarse_steps, 1, t * (0.25 / pl.coarse_dt), pl.coarse_dt, pool)
+    _steps(g, a, sa, pl.pre, 1, t, 0.25, pool)
     C, H, W = g.shape
     # restriction: (c g, c) in one pass; the conductance by its power mean
     packed = np.empty((C + 1, H, W), _F32)
@@ -399,7 +464,7 @@ def _level(g, c, t, pl, level, workers, desc):
         tc = restrict(t)
         tc -= _F32(pl.pre + pl.post)
         tc *= _F32(0.25)
-    uc = _level(gc, cc, tc, pl, level + 1, workers, desc)
+    uc = _level(gc, cc, tc, pl, level + 1, workers, desc, pool)
     # prolongation of (cc u, cc) in one pass: bilinear, weighted by the coarse conductance
     packed = np.empty((C + 1,) + cc.shape, _F32)
     np.multiply(uc, cc, out=packed[:C])
@@ -427,5 +492,5 @@ def _level(g, c, t, pl, level, workers, desc):
         up *= gate
         g += up
     del p, up
-    _steps(g, a, sa, pl.post, pl.pre + 1, t, 0.25)
+    _steps(g, a, sa, pl.post, pl.pre + 1, t, 0.25, pool)
     return g

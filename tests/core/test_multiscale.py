@@ -258,3 +258,21 @@ def test_resolution_independence_of_the_features():
         a, b = masks[0.5], masks[f][:masks[0.5].shape[0], :masks[0.5].shape[1]]
         iou = (a & b).sum() / max((a | b).sum(), 1)
         assert iou >= 0.8, (f, iou)
+
+
+def test_threads_do_not_change_a_bit():
+    """The steps run on row bands over threads; the result is the same bit
+    for bit with one thread or several (farms split frames across machines
+    with different core counts)."""
+    rng = np.random.default_rng(7)
+    H, W = 700, 260                      # over the threading threshold
+    g = rng.standard_normal((2, H, W)).astype(np.float32)
+    c = rng.uniform(0.0, 1.0, (H, W)).astype(np.float32)
+    c[rng.random(c.shape) < 0.1] = 0.0
+    pl = ms.plan(90, shape=(H, W))
+    one = ms.diffuse(g, c, pl, workers=1)
+    imp = rng.uniform(0, 1, (H, W)).astype(np.float32)
+    for k in (2, 3, 8):
+        np.testing.assert_array_equal(ms.diffuse(g, c, pl, workers=k), one)
+        np.testing.assert_array_equal(ms.diffuse(g, c, pl, importance=imp, workers=k),
+                                      ms.diffuse(g, c, pl, importance=imp, workers=1))
