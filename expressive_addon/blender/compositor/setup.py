@@ -307,6 +307,21 @@ def layer_values(scene, layer):
     return params, values
 
 
+def layer_drivers(scene, layer, index):
+    """{input: (scene data path, factor)} of the line layer's plain numeric
+    settings, for drivers where they are animated (see :func:`_set_inputs`).
+    Settings that change the group's build (kind, samples, scale, colour
+    source) and the colours (converted to scene-linear) are not driven: they
+    take the value of the frame set-up last synced."""
+    ref = layer.to_spec().reference_height
+    base = "expressive.line_layers[%d]." % index
+    return {"Size": (base + "size", 1.0), "Opacity": (base + "opacity", 1.0),
+            "Threshold": (base + "threshold", ref), "Ramp Low": (base + "threshold", ref),
+            "Softness": (base + "pencil_sigma", 1.0), "Interruptions": (base + "interruptions", 1.0),
+            "Paper": (base + "paper", 1.0), "Noise Scale": (base + "noise_scale", 1.0),
+            "Seed": (base + "seed", 1.0)}
+
+
 # --------------------------------------------------------------------------
 # the tree
 
@@ -367,11 +382,79 @@ def _frame(tree):
     return fr
 
 
-def _set_inputs(node, values):
+#: Marks the drivers set-up puts on node inputs (their variable's name).
+DRIVER_VAR = "expressive_setting"
+
+
+def _animated_paths(scene):
+    """``{data path: F-curve}`` of ``scene``'s animated properties."""
+    return {fc.data_path: fc for fc in compat.action_fcurves(scene)}
+
+
+def _drive_input(sock, scene, source, factor):
+    """A driver on ``sock`` that carries the F-curve ``source`` (a panel
+    setting's animation) times ``factor``: its variable reads the scene's
+    frame and its own F-curve holds the setting's keyframes, so the node
+    input follows the animation on a stock render worker, where the add-on
+    (and so the setting itself) does not exist. A simple expression: no
+    Python runs at render time."""
+    fc = sock.driver_add("default_value")
+    drv = fc.driver
+    drv.type = 'SCRIPTED'
+    var = drv.variables[0] if len(drv.variables) else drv.variables.new()
+    var.name = DRIVER_VAR
+    var.type = 'SINGLE_PROP'
+    var.targets[0].id_type = 'SCENE'
+    var.targets[0].id = scene
+    var.targets[0].data_path = "frame_current_final"
+    drv.expression = DRIVER_VAR
+    if not drv.is_simple_expression:        # cannot happen with this expression; say so loudly
+        raise SetupError("the driver of %s is not a simple expression" % sock.name)
+    for m in list(fc.modifiers):
+        fc.modifiers.remove(m)
+    pts = fc.keyframe_points
+    while len(pts):
+        pts.remove(pts[0])
+    for k in source.keyframe_points:
+        p = pts.insert(k.co[0], k.co[1] * factor, options={'FAST'})
+        p.interpolation = k.interpolation
+        p.easing = k.easing
+        p.handle_left_type, p.handle_right_type = k.handle_left_type, k.handle_right_type
+        p.handle_left = (k.handle_left[0], k.handle_left[1] * factor)
+        p.handle_right = (k.handle_right[0], k.handle_right[1] * factor)
+    fc.extrapolation = source.extrapolation
+    fc.update()
+
+
+def _our_driver(sock):
+    tree = sock.id_data
+    ad = tree.animation_data
+    if ad is None:
+        return None
+    path = sock.path_from_id("default_value")
+    for fc in ad.drivers:
+        if fc.data_path == path and any(v.name == DRIVER_VAR for v in fc.driver.variables):
+            return fc
+    return None
+
+
+def _set_inputs(node, values, drivers=None, scene=None):
+    """Set ``node``'s inputs to ``values``; an input listed in ``drivers``
+    ({input: (scene data path, factor)}) whose setting is animated gets a
+    driver that carries the animation instead (and loses it when the setting
+    is no longer animated)."""
+    animated = _animated_paths(scene) if drivers and scene is not None else {}
     for name, v in values.items():
         sock = node.inputs.get(name)
         if sock is None:
             continue
+        if drivers and name in drivers and not isinstance(v, list):
+            path, factor = drivers[name]
+            if path in animated:
+                _drive_input(sock, scene, animated[path], factor)
+                continue
+            if _our_driver(sock) is not None:
+                sock.driver_remove("default_value")
         if isinstance(v, list):
             if list(sock.default_value)[:len(v)] != v:
                 sock.default_value = v
@@ -567,7 +650,9 @@ def signature(scene):
              scene.render.resolution_x, max(100, scene.render.resolution_percentage),
              st.importance_mode, st.focus_distance, st.focus_falloff,
              st.importance_image.name if st.importance_image else None,
-             st.deferred_style, sorted(deferred_values(st).items())]
+             st.deferred_style, sorted(deferred_values(st).items()),
+             sorted((p, tuple(tuple(k.co) for k in fc.keyframe_points))
+                    for p, fc in _animated_paths(scene).items() if p.startswith("expressive."))]
     for l in st.line_layers:
         parts.append(tuple(tuple(v) if hasattr(v, "__len__") and not isinstance(v, str) else v
                            for v in (getattr(l, f) for f in LAYER_FIELDS)))
@@ -657,7 +742,7 @@ def _sync(scene, tree, out, rl):
     dnode.label = "Expressive Descriptor"
     _link(tree, rl.outputs["Normal"], dnode.inputs["Normal"])
     _link(tree, rl.outputs["Depth"], dnode.inputs["Depth"])
-    _set_inputs(dnode, dvalues)
+    _set_inputs(dnode, dvalues, {"Foreshortening": ("expressive.foreshortening", 1.0)}, scene)
     _importance(scene, tree, frame, rl, dnode)
 
     # the deferred style and the chain of line nodes, between what fed the output and our exit
@@ -685,7 +770,7 @@ def _sync(scene, tree, out, rl):
                                                              params["mode"], params["shape"]))
         node.label = "Expressive Lines: %s" % layer.name
         node.location = (out.location.x - 260 * (len(layers) - i) - 40, out.location.y - 500)
-        _set_inputs(node, values)
+        _set_inputs(node, values, layer_drivers(scene, layer, i), scene)
         d = dnode.outputs
         for name in ("k1", "k2", "Direction 1", "Mean", "Conductance", "Silhouette", "Valid"):
             _link(tree, d[name], node.inputs[name])
@@ -754,7 +839,9 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
     for name in ("Mean", "k1", "k2", "Direction 1", "Valid"):
         if node.inputs.get(name) is not None:
             _link(tree, dnode.outputs[name], node.inputs[name])
-    _set_inputs(node, deferred_values(st))
+    _set_inputs(node, deferred_values(st), {DEFERRED_INPUTS[p]: ("expressive." + p, 1.0)
+                                            for p in DEFERRED_SETTINGS.get(st.deferred_style, ())},
+                scene)
     return node.outputs["Image"]
 
 
@@ -801,7 +888,9 @@ def _importance(scene, tree, frame, rl, dnode):
     if mode == 'DEPTH':
         node.label = "Expressive Importance"
         _link(tree, rl.outputs["Depth"], node.inputs["Depth"])
-        _set_inputs(node, {"Focus Distance": float(st.focus_distance), "Falloff": float(st.focus_falloff)})
+        _set_inputs(node, {"Focus Distance": float(st.focus_distance), "Falloff": float(st.focus_falloff)},
+                    {"Focus Distance": ("expressive.focus_distance", 1.0),
+                     "Falloff": ("expressive.focus_falloff", 1.0)}, scene)
         _link(tree, node.outputs["Importance"], sock)
     else:
         if node.image != st.importance_image:

@@ -1,0 +1,96 @@
+"""Animated panel settings reach a stock render worker (issue 20, item 4):
+set-up puts simple-expression drivers on the node inputs of the animated
+settings, which Blender evaluates frame by frame without the add-on."""
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from bpy_scenes import add_camera, add_light, add_sphere, reset  # noqa: E402
+from expressive_addon.blender import compat  # noqa: E402
+from expressive_addon.blender.compositor import groups, setup  # noqa: E402
+
+pytestmark = pytest.mark.usefixtures("registered")
+
+
+def _scene():
+    sc = reset()
+    add_camera(sc, 'ORTHO')
+    add_sphere(sc)
+    add_light(sc)
+    sc.render.engine = 'CYCLES'
+    sc.render.resolution_x, sc.render.resolution_y = 64, 48
+    st = sc.expressive
+    st.foreshortening = 0.2
+    st.keyframe_insert("foreshortening", frame=1)
+    st.foreshortening = 0.9
+    st.keyframe_insert("foreshortening", frame=11)
+    if groups.lines_supported():
+        layer = st.line_layers.add()
+        layer.kind = 'contour'
+        layer.size = 2.0
+        sc.keyframe_insert('expressive.line_layers[0].size', frame=1)
+        layer.size = 6.0
+        sc.keyframe_insert('expressive.line_layers[0].size', frame=11)
+        layer.opacity = 0.5                       # not animated: a plain value
+    compat.set_keyframe_interpolation(sc, 'LINEAR')
+    sc.frame_set(1)
+    return sc
+
+
+def _node(sc, role):
+    tree = compat.compositor_tree(sc)
+    return next(n for n in tree.nodes if n.get(setup.NODE_KEY) == role)
+
+
+def test_animated_settings_become_drivers_and_follow_the_frame():
+    sc = _scene()
+    setup.setup(sc)
+    d = _node(sc, "descriptor")
+    assert setup._our_driver(d.inputs["Foreshortening"]) is not None
+    sc.frame_set(6)
+    assert d.inputs["Foreshortening"].default_value == pytest.approx(0.55, abs=1e-4)
+    if groups.lines_supported():
+        ln = _node(sc, "lines")
+        assert setup._our_driver(ln.inputs["Size"]) is not None
+        assert setup._our_driver(ln.inputs["Opacity"]) is None
+        assert ln.inputs["Size"].default_value == pytest.approx(4.0, abs=1e-4)
+        assert ln.inputs["Opacity"].default_value == pytest.approx(0.5)
+    # no longer animated: the driver goes, the value stays the panel's
+    sc.animation_data_clear()
+    sc.expressive.foreshortening = 0.3
+    setup.sync(sc)
+    assert setup._our_driver(d.inputs["Foreshortening"]) is None
+    assert d.inputs["Foreshortening"].default_value == pytest.approx(0.3)
+
+
+def test_a_stock_worker_evaluates_the_drivers(tmp_path):
+    """The saved file, opened in a Python that never imports the add-on, gives
+    the animated value at each frame."""
+    sc = _scene()
+    setup.setup(sc)
+    blend = tmp_path / "animated.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend), copy=True)
+    script = tmp_path / "read.py"
+    script.write_text(textwrap.dedent('''
+        import sys, bpy
+        bpy.ops.wm.open_mainfile(filepath=sys.argv[1])
+        sc = bpy.context.scene
+        tree = sc.compositing_node_group if hasattr(sc, "compositing_node_group") else sc.node_tree
+        d = next(n for n in tree.nodes if n.get("expressive_compositor") == "descriptor")
+        for f in (1, 6, 11):
+            sc.frame_set(f)
+            print("F", f, round(d.inputs["Foreshortening"].default_value, 4))
+        print("ADDON", "expressive_addon" in sys.modules)
+    '''))
+    env = dict(os.environ, PYTHONPATH="")
+    r = subprocess.run([sys.executable, str(script), str(blend)], capture_output=True, text=True,
+                       timeout=300, cwd=str(tmp_path), env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "ADDON False" in r.stdout
+    assert "F 1 0.2" in r.stdout and "F 6 0.55" in r.stdout and "F 11 0.9" in r.stdout, r.stdout
