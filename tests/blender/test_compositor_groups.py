@@ -15,7 +15,8 @@ PARAMS = {
     groups.DESCRIPTOR: groups.descriptor_params(30, shape=(64, 64)),
     groups.LINES: groups.lines_params("contour", 3, 2),
     groups.PYRAMID: groups.descriptor_params(30, shape=(64, 64)).get("pyramid"),
-    "Expressive Pyramid Step (Compositor)": {"gated": 1, "out": "g"},
+    "Expressive Pyramid Step (Compositor)": {"gated": 1},
+    "Expressive Sobel (Compositor)": {"compat": 0 if compat.IS_5 else 1},
 }
 
 

@@ -65,10 +65,11 @@ def descriptor_params(iterations, shape=None):
     if float(iterations) < 0:
         raise ValueError("iterations must be >= 0; got %r" % iterations)
     if not pyramid_supported():
-        return {"mode": "explicit", "steps": int(round(float(iterations)))}
+        return {"mode": "explicit", "steps": int(round(float(iterations))), "sobel_compat": 1}
     from ...core import multiscale
     pl = multiscale.plan(float(iterations), shape=shape)
-    return {"mode": "pyramid", "iterations": float(iterations), "iterations_or_one": max(float(iterations), 1e-6),
+    return {"mode": "pyramid", "sobel_compat": 0 if compat.IS_5 else 1,
+            "iterations": float(iterations), "iterations_or_one": max(float(iterations), 1e-6),
             "pyramid": pyramid_params(pl)}
 
 
@@ -96,6 +97,7 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=Non
         "tap_c": [float(v) for v in P[2]], "tap_d": [float(v) for v in P[3]],
         "steps": steps, "iterations": float(steps), "iterations_or_one": float(max(steps, 1e-6)),
         "pyramid": pyramid_params(multiscale.plan(steps, shape=shape)), "shape": shape,
+        "sobel_compat": 0 if compat.IS_5 else 1,
     }
 
 
