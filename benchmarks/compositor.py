@@ -24,7 +24,17 @@ renders after an untimed one, in this order, all in one process:
 * Freestyle's added time: the same render with ``use_freestyle`` on.
 
 Printed: added seconds over the baseline, and ratios to the Python path and
-to Freestyle. The goal for this CPU: descriptor and one line layer at 1080p
+to Freestyle.
+
+``--presets`` (issue 18) measures instead every shipped preset, set up for
+compositing (descriptor, deferred style and all its line layers), at each
+``--size`` (e.g. ``1920x1080,3840x2160``): the file is saved and rendered
+in a fresh Python that never imports the add-on (what a stock farm worker
+runs), and its render time less the same file's without a compositor is
+printed beside Freestyle's added time (rendered the same way) and the
+Python stage's time for the same descriptor and layers on the frame's
+passes, with the number of nodes the compositor evaluates (groups counted
+with their contents). The goal for this CPU: descriptor and one line layer at 1080p
 and 10 iterations add at most 1.5 s on the CPU device. The GPU device here
 is Mesa's software OpenGL (the machine has no GPU): its figures say nothing
 of a real GPU.
@@ -105,7 +115,11 @@ def main(argv=None):
     ap.add_argument("--iterations", default="10,30")
     ap.add_argument("--devices", default="CPU,GPU")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--presets", action="store_true",
+                    help="every shipped preset through a saved file rendered without the add-on")
     args = ap.parse_args(argv)
+    if args.presets:
+        return presets_main(args)
     (W, H), = _machine.parse_sizes(args.size)
     iters = [int(i) for i in args.iterations.split(",")]
     devices = args.devices.split(",")
@@ -172,6 +186,122 @@ def main(argv=None):
         added = goal[0][2]
         print("goal: descriptor + 1 layer at %dx%d, %d iterations, CPU device <= 1.5 s: %.3f s -> %s"
               % (W, H, iters[0], added, "met" if added <= 1.5 else "NOT met"))
+
+
+_RENDER = """
+import sys, time, statistics, bpy
+bpy.ops.wm.open_mainfile(filepath=sys.argv[1])
+n = int(sys.argv[2])
+t = []
+for i in range(n + 1):
+    t0 = time.perf_counter()
+    bpy.ops.render.render()
+    if i:
+        t.append(time.perf_counter() - t0)
+print("EXPRESSIVE_TIME %.4f" % statistics.median(t))
+print("ADDON_LOADED", "expressive_addon" in sys.modules)
+"""
+
+
+def _render_without_addon(blend, repeat, tmp):
+    import subprocess
+    script = os.path.join(tmp, "render.py")
+    with open(script, "w") as fh:
+        fh.write(_RENDER)
+    env = dict(os.environ, PYTHONPATH="")
+    r = subprocess.run([sys.executable, script, blend, str(repeat)], capture_output=True, text=True,
+                       cwd=tmp, env=env, timeout=3600)
+    if r.returncode != 0:
+        raise RuntimeError(r.stdout[-1500:] + r.stderr[-1500:])
+    if "ADDON_LOADED False" not in r.stdout:
+        raise RuntimeError("the add-on was imported in the render process")
+    return float(r.stdout.split("EXPRESSIVE_TIME")[1].split()[0])
+
+
+def count_nodes(tree):
+    """Nodes the compositor evaluates in ``tree``: each group node counted with its contents."""
+    total = 0
+    for node in tree.nodes:
+        if node.bl_idname in ('NodeFrame', 'NodeReroute', 'NodeGroupInput', 'NodeGroupOutput'):
+            continue
+        total += 1
+        if getattr(node, "node_tree", None) is not None:
+            total += count_nodes(node.node_tree)
+    return total
+
+
+def presets_main(args):
+    import tempfile
+    from expressive_addon.blender.pipeline import presets as bl_presets
+    from expressive_addon.core import presets as core_presets
+    from expressive_addon.blender.descriptor import descriptor_frames
+    sizes = _machine.parse_sizes(args.size)
+    print("Blender %s, numpy %s, %d CPUs (%s), load %s; Cycles CPU 1 sample, CPU compositor device, "
+          "medians of %d, rendered in a process without the add-on"
+          % (bpy.app.version_string, np.__version__, os.cpu_count(), _machine.cpu_model(),
+             _machine.load_average(), args.repeat))
+    folder = os.path.join(ROOT, "expressive_addon", "presets")
+    files = sorted(f for f in os.listdir(folder) if f.endswith(".json"))
+    expressive_addon.register()
+    rows = []
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for (W, H) in sizes:
+                with _machine.quiet_stdout():
+                    bpy.ops.wm.read_factory_settings(use_empty=True)
+                    scene, blobs = lines_bench.build_scene([args.triangles])
+                lines_bench.show(blobs, 0)
+                scene.render.resolution_x, scene.render.resolution_y = W, H
+                scene.render.resolution_percentage = 100
+                scene.render.compositor_device = 'CPU'
+                plain = os.path.join(tmp, "plain.blend")
+                bpy.ops.wm.save_as_mainfile(filepath=plain, copy=True)
+                base = _render_without_addon(plain, args.repeat, tmp)
+                scene.render.use_freestyle = True
+                fsb = os.path.join(tmp, "freestyle.blend")
+                bpy.ops.wm.save_as_mainfile(filepath=fsb, copy=True)
+                fs = _render_without_addon(fsb, args.repeat, tmp) - base
+                scene.render.use_freestyle = False
+                with _machine.quiet_stdout():
+                    p = passes.render_passes(scene, samples=1)
+                print("%dx%d, %d triangles: baseline %.2f s, Freestyle adds %.2f s"
+                      % (W, H, blobs[0][1], base, fs), flush=True)
+                for f in files:
+                    preset = core_presets.load(os.path.join(folder, f))
+                    if setup.is_set_up(scene):
+                        setup.remove(scene)
+                    setup.setup(scene)
+                    bl_presets.apply(scene, preset, form='DEFERRED')
+                    setup.setup(scene)
+                    tree = compat.compositor_tree(scene)
+                    nodes = count_nodes(tree)
+                    blend = os.path.join(tmp, "preset.blend")
+                    bpy.ops.wm.save_as_mainfile(filepath=blend, copy=True)
+                    added = _render_without_addon(blend, args.repeat, tmp) - base
+                    # the Python stage on the same passes: the descriptor and every layer
+                    st = descriptor_frames.DescriptorSettings.from_scene(scene)
+                    t0 = time.perf_counter()
+                    d = descriptor.compute(p.normal, p.depth, foreshortening=st.foreshortening,
+                                           iterations=st.iterations_for(H))
+                    rgb = np.clip(p.beauty[..., :3], 0, 1)
+                    inp = line_layers.FrameInputs(depth=p.depth, normal=p.normal, descriptor=d,
+                                                  luminance=rgb, color=rgb)
+                    for spec in preset.lines:
+                        line_layers.render_layer(spec, inp)
+                    py = time.perf_counter() - t0
+                    rows.append((W, H, preset.name, len(preset.lines), nodes, added, fs, py))
+                    print("%-28s %dx%d layers %d nodes %5d added %6.2f s  Freestyle %5.2f s  x%.2f  "
+                          "python %5.2f s" % (preset.name, W, H, len(preset.lines), nodes, added, fs,
+                                              added / fs if fs > 0 else float("nan"), py), flush=True)
+                setup.remove(scene)
+    finally:
+        expressive_addon.unregister()
+    print()
+    print("goals (1080p): every preset adds at most 2x Freestyle; at most 1,500 nodes")
+    for W, H, name, nl, nodes, added, fs, py in rows:
+        print("  %-28s %dx%d: %s, %s" % (name, W, H,
+                                        "time met" if added <= 2 * fs else "time NOT met (%.1fx)" % (added / fs),
+                                        "nodes met" if nodes <= 1500 else "nodes NOT met (%d)" % nodes))
 
 
 if __name__ == "__main__":

@@ -75,9 +75,15 @@ def main():
                          "1080p and 2160p (issue 18)")
     ap.add_argument("--no-explicit", action="store_true",
                     help="with --scales: skip the explicit form (minutes at large scales)")
+    ap.add_argument("--fidelity", action="store_true",
+                    help="instead: the multiscale form against the explicit one on the relief, wavy "
+                         "and scan demos rendered here (needs a bpy Python)")
+    ap.add_argument("--size", default="1920x1080", help="with --fidelity: the render size")
     args = ap.parse_args()
     if args.scales:
         return scales(args)
+    if args.fidelity:
+        return fidelity(args)
     kw = {} if args.workers is None else {"workers": args.workers}
     print(f"numpy {np.__version__}, python {sys.version.split()[0]}, "
           f"{os.cpu_count()} CPUs, workers {args.workers or 'default'}, best of {args.repeat}")
@@ -129,6 +135,44 @@ def scales(args):
             print(f"{w:>5}x{h:<4} {scale * 100:>5.2f}% {N:>6} {pl.levels:>6} {pl.steps:>5} {tm:>9.0f} "
                   f"{te:>11.0f} {tm / t_copy:>7.0f}", flush=True)
         print(f"{'':>10} copyto (2,{h},{w}) float32: {t_copy:.2f} ms")
+
+
+def fidelity(args):
+    """k1 and k2 of the multiscale form against the explicit one at the same
+    reach (relative L2 over valid pixels), the sign agreement of the mean
+    curvature where |H| is above its median, and both times, on the demos'
+    passes (Cycles, 1 sample) at 0.5, 0.8 and 1.2 % of the height."""
+    sys.path.insert(0, os.path.join(ROOT, "tests"))
+    from bpy_scenes import reset
+    from demo_blend import build_demos
+    from expressive_addon.blender.passes_io import passes
+    W, H = (int(v) for v in args.size.lower().split("x"))
+    print(f"numpy {np.__version__}, {os.cpu_count()} CPUs; demos at {W}x{H}, foreshortening 0.4")
+    print(f"{'demo':>7} {'scale':>6} {'N':>5} {'k1 err':>7} {'k2 err':>7} {'sign H':>7} "
+          f"{'multi s':>8} {'explicit s':>10}")
+    for demo in ("relief", "wavy", "scan"):
+        sc = reset()
+        getattr(build_demos, "build_" + demo)(sc)
+        sc.render.engine = 'CYCLES'
+        sc.render.resolution_x, sc.render.resolution_y = W, H
+        sc.render.resolution_percentage = 100
+        p = passes.render_passes(sc, samples=1)
+        for scale in (0.005, 0.008, 0.012):
+            N = descriptor.iterations_for_scale(scale, H)
+            t0 = time.perf_counter()
+            ref = descriptor.compute(p.normal, p.depth, foreshortening=0.4, iterations=N, method="explicit")
+            te = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            m = descriptor.compute(p.normal, p.depth, foreshortening=0.4, iterations=N)
+            tm = time.perf_counter() - t0
+            v = ref.valid
+            err = [float(np.sqrt(((getattr(m, k) - getattr(ref, k))[v] ** 2).sum()
+                                 / max((getattr(ref, k)[v] ** 2).sum(), 1e-30))) for k in ("k1", "k2")]
+            big = v & (np.abs(ref.mean) > np.median(np.abs(ref.mean[v])))
+            sign = float((np.sign(m.mean[big]) == np.sign(ref.mean[big])).mean())
+            print(f"{demo:>7} {scale * 100:>5.1f}% {N:>5} {err[0]:>7.3f} {err[1]:>7.3f} {sign:>7.4f} "
+                  f"{tm:>8.2f} {te:>10.2f}", flush=True)
+    print("goals: k1, k2 within 5 % on wavy and relief; sign of H on >= 97 % of the scan's pixels")
 
 
 if __name__ == "__main__":
