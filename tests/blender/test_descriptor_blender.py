@@ -9,7 +9,7 @@ bpy = pytest.importorskip("bpy")
 
 from expressive_addon.blender.descriptor import descriptor_frames
 from expressive_addon.blender.passes_io import exr, export, images, passes
-from expressive_addon.core import aov  # noqa: E402
+from expressive_addon.core import aov, descriptor  # noqa: E402
 
 EXACT = descriptor_frames.DescriptorSettings(foreshortening=1.0, iterations=0, units='WORLD')
 
@@ -81,10 +81,10 @@ def test_importance_image_missing_is_a_clear_error(sphere_scene):
 def test_gpu_backend_matches_numpy_on_rendered_passes(sphere_scene):
     scene = sphere_scene('PERSP', 'CYCLES')
     p = passes.render_passes(scene, samples=1)
-    # 8 steps: within one level, where the multiscale NumPy form and the gpu
-    # module's explicit steps are the same scheme
-    s = descriptor_frames.DescriptorSettings(foreshortening=0.4, iterations=8)
+    # the gpu module runs the explicit steps: compare with the explicit reference
+    s = descriptor_frames.DescriptorSettings(foreshortening=0.4, iterations=10)
     ref, used_np, _ = descriptor_frames.compute_with_report(p, s, backend='NUMPY')
+    ref = descriptor.compute(p.normal, p.depth, foreshortening=0.4, iterations=10, method="explicit")
     gpu, used, msg = descriptor_frames.compute_with_report(p, s, backend='GPU')
     assert used_np == 'NUMPY' and msg
     if used != 'GPU':

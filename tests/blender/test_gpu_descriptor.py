@@ -351,7 +351,7 @@ def test_backend_gpu_when_available():
     n, d = two_spheres()
     desc, used, msg = descriptor_backend.compute(n, d, backend='gpu', iterations=4, workers=2)
     assert used == 'GPU' and GPU_REASON in msg
-    assert_matches(np_descriptor.compute(n, d, iterations=4), desc)
+    assert_matches(np_descriptor.compute(n, d, iterations=4, method="explicit"), desc)
 
 
 @needs_gpu

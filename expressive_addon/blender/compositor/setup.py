@@ -462,30 +462,29 @@ def _set_inputs(node, values, drivers=None, scene=None):
             sock.default_value = v
 
 
-def _upstream(node):
-    """Every node that feeds ``node``, directly or not."""
-    seen, todo = set(), [node] if node is not None else []
+def _walk(start, forward):
+    """Every node reached from ``start`` along links, downstream (``forward``)
+    or upstream, ``start`` not included unless a link leads back to it."""
+    seen, todo = set(), list(start)
     while todo:
         n = todo.pop()
-        for s in n.inputs:
+        for s in (n.outputs if forward else n.inputs):
             for link in s.links:
-                if link.from_node not in seen:
-                    seen.add(link.from_node)
-                    todo.append(link.from_node)
+                m = link.to_node if forward else link.from_node
+                if m not in seen:
+                    seen.add(m)
+                    todo.append(m)
     return seen
+
+
+def _upstream(node):
+    """Every node that feeds ``node``, directly or not."""
+    return _walk([node] if node is not None else [], forward=False)
 
 
 def _downstream(nodes):
     """Every node fed, directly or not, by one of ``nodes`` (``nodes`` included)."""
-    seen, todo = set(nodes), list(nodes)
-    while todo:
-        n = todo.pop()
-        for s in n.outputs:
-            for link in s.links:
-                if link.to_node not in seen:
-                    seen.add(link.to_node)
-                    todo.append(link.to_node)
-    return seen
+    return _walk(nodes, forward=True) | set(nodes)
 
 
 def _find_render_layers(tree, out):

@@ -1,7 +1,10 @@
 """The view-centred curvature descriptor on the GPU, through Blender's ``gpu`` module.
 
-Same result as :func:`expressive_addon.core.descriptor.compute` (thesis 4.3),
-within float32 rounding: the same formulas in the same order, texel by texel.
+Same result as :func:`expressive_addon.core.descriptor.compute` with
+``method="explicit"`` (thesis 4.3), within float32 rounding: the same
+formulas in the same order, texel by texel. (It runs the explicit steps, one
+draw each, not yet the multiscale form that NumPy and the compositor groups
+use by default.)
 
 Five fragment-shader passes over a full-screen triangle, into float
 framebuffers; every read is a ``texelFetch`` (no filtering):
