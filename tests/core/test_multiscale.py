@@ -276,3 +276,61 @@ def test_threads_do_not_change_a_bit():
         np.testing.assert_array_equal(ms.diffuse(g, c, pl, workers=k), one)
         np.testing.assert_array_equal(ms.diffuse(g, c, pl, importance=imp, workers=k),
                                       ms.diffuse(g, c, pl, importance=imp, workers=1))
+
+
+def _scene_maps(f):
+    """A bumpy plane with a sphere in front, at ``f`` times 120x160: normals,
+    depth (scene sizes in frame fractions, so every size shows the same)."""
+    H, W = int(120 * f), int(160 * f)
+    row, col = np.mgrid[0:H, 0:W].astype(np.float64)
+    u, v = col / H, row / H                          # frame-height units
+    k = 2 * np.pi / 0.12
+    zx = 0.25 * np.cos(k * u) * np.sin(k * v)
+    zy = -0.25 * np.sin(k * u) * np.cos(k * v)
+    n = np.stack([-zx, -zy, np.ones_like(zx)], -1)
+    depth = 10.0 + 0.0 * u
+    R = 0.3
+    rho2 = (u - 0.55) ** 2 + (v - 0.5) ** 2
+    ins = rho2 < R * R
+    sz = np.sqrt(np.clip(R * R - rho2, 0, None))
+    ns = np.stack([(u - 0.55) / R, (0.5 - v) / R, sz / R], -1)
+    n = np.where(ins[..., None], ns, n)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    depth = np.where(ins, 5.0 - sz, depth)
+    return n.astype(np.float32), depth.astype(np.float32)
+
+
+@pytest.mark.parametrize("kind", ["contour"])
+def test_line_masks_hold_across_resolution_percentages(kind):
+    """Issue 18: the same scene at 50 %, 100 % and 200 %, its layer drawn with
+    scales and sizes given at 100 %: the ink masks, brought onto the 100 %
+    grid (50 %: each pixel doubled; 200 %: 2x2 blocks, ink where half of the
+    block is), agree with 100 % (IoU >= 0.8 at 200 % after a 1 px dilation:
+    a line a pixel wide may sit a pixel aside; >= 0.7 at 50 %, where the
+    2 px line is 1 px wide: the explicit form gives the same 0.75), with no
+    step cap at 200 %. (Ridges are not tested here: their threshold is in
+    1/pixel, so it does not follow the resolution; see the session note.)"""
+    from expressive_addon.core import line_layers
+    masks = {}
+    for f in (0.5, 1.0, 2.0):
+        n, depth = _scene_maps(4 * f)                 # 100 % is 480x640
+        d = descriptor.compute(n, depth, foreshortening=0.4,
+                               iterations=descriptor.iterations_for_scale(0.01, depth.shape[0]))
+        spec = line_layers.LayerSpec(name=kind, kind=kind, size=2.0, scale=0.01,
+                                     threshold=0.3, strong=0.0, min_length=0.0)
+        inp = line_layers.FrameInputs(depth=depth, normal=n, descriptor=d, pixel_scale=f)
+        a = line_layers.render_layer(spec, inp)[..., 3]
+        if f == 0.5:
+            a = np.repeat(np.repeat(a, 2, 0), 2, 1)
+        elif f == 2.0:
+            a = a.reshape(a.shape[0] // 2, 2, a.shape[1] // 2, 2).mean(axis=(1, 3))
+        masks[f] = a > 0.3
+    base = masks[1.0]
+    assert base.sum() > 300
+
+    def dil(x):
+        return x | np.roll(x, 1, 0) | np.roll(x, -1, 0) | np.roll(x, 1, 1) | np.roll(x, -1, 1)
+    for f, goal in ((0.5, 0.7), (2.0, 0.8)):
+        m = masks[f]
+        iou = (dil(base) & dil(m)).sum() / max((dil(base) | dil(m)).sum(), 1)
+        assert iou >= goal, (kind, f, iou)
