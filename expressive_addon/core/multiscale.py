@@ -304,6 +304,7 @@ def diffuse(grad, conductance, the_plan, *, importance=None, time_scale=1.0, wor
     if workers and int(workers) > 1 and c.size >= 1 << 17:
         from concurrent.futures import ThreadPoolExecutor
         pool = ThreadPoolExecutor(int(workers))
+        pool.expressive_workers = int(workers)      # the bands to cut (one per thread)
     try:
         out = _level(g, c, t, the_plan, 0, workers, _desc, pool)
     finally:
@@ -399,7 +400,7 @@ def _steps(g, a, sa, n, first, t, dt, pool=None):
 
 
 def _bands(H, pool):
-    n = 1 if pool is None else pool._max_workers
+    n = 1 if pool is None else getattr(pool, "expressive_workers", 1)
     n = max(1, min(n, H // 16 or 1))
     cuts = [H * j // n for j in range(n + 1)]
     return [(cuts[j], cuts[j + 1]) for j in range(n)]
