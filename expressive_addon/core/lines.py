@@ -38,9 +38,10 @@ reuses per-thread scratch arrays (fresh large temporaries cost a page fault
 per 4 kB). At 1920x1080 on one core of a shared 2-core machine it takes
 0.35-0.6 s (it was 1.5-3 s), singularity 60-90 ms (120-250), features
 without diffusion 20-60 ms (110-280). The diffusion of :func:`features`
-(``iterations``) is :func:`descriptor.diffuse`, about 15 ms per iteration
-at 1920x1080 on one core: at 30 iterations it is the largest stage of a
-line layer; it runs on ``workers`` threads too.
+(``iterations``) is the multiscale form of :mod:`core.multiscale` by
+default, whose cost does not grow with the iterations (the explicit
+:func:`descriptor.diffuse`, about 15 ms per iteration at 1920x1080 on one
+core, stays as ``method="explicit"``); both run on ``workers`` threads.
 
 Memory at 1920x1080 (tracemalloc peaks): :func:`extract_profiles` about
 90 MB, of which 49 MB are its outputs (the padded (h, gamma) plane is 17 MB,
