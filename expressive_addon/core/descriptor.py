@@ -209,8 +209,8 @@ def compute(
     counts = None
     if method == "explicit":
         counts = _prepare_importance(importance, (H, W), iterations)
-    elif importance is not None:
-        _prepare_importance(importance, (H, W), iterations)      # shape and value checks
+    else:
+        _check_importance_shape(importance, (H, W))     # core.multiscale reads the values
     psize = _prepare_pixel_size(pixel_size, (H, W))
     workers = _resolve_workers(workers, H, W)
 
@@ -860,14 +860,18 @@ def _check_float(x, name, lo=None, hi=None, lo_open=False):
     return v
 
 
+def _check_importance_shape(importance, shape):
+    if importance is not None and np.shape(importance) != shape:
+        raise ValueError(
+            f"importance must have shape {shape} (the depth map's); got shape {np.shape(importance)}"
+        )
+
+
 def _prepare_importance(importance, shape, iterations):
     if importance is None:
         return None
+    _check_importance_shape(importance, shape)
     imp = np.asarray(importance)
-    if imp.shape != shape:
-        raise ValueError(
-            f"importance must have shape {shape} (the depth map's); got shape {imp.shape}"
-        )
     with np.errstate(invalid="ignore"):
         imp = np.nan_to_num(np.asarray(imp, _F32), nan=0.0, posinf=1.0, neginf=0.0)
         np.clip(imp, 0.0, 1.0, out=imp)

@@ -278,8 +278,6 @@ def diffuse(grad, conductance, the_plan, *, importance=None, time_scale=1.0, wor
     [0, 1] scales every pixel's time (a frame smaller than the one the plan
     was made for, such as the compositor's viewport): the plan's levels are
     then gated per pixel, as for importance."""
-    from . import descriptor as _desc
-
     g = np.array(grad, _F32, copy=True)
     squeeze = g.ndim == 2
     if squeeze:
@@ -306,7 +304,7 @@ def diffuse(grad, conductance, the_plan, *, importance=None, time_scale=1.0, wor
         pool = ThreadPoolExecutor(int(workers))
         pool.expressive_workers = int(workers)      # the bands to cut (one per thread)
     try:
-        out = _level(g, c, t, the_plan, 0, workers, _desc, pool)
+        out = _level(g, c, t, the_plan, 0, pool)
     finally:
         if pool is not None:
             pool.shutdown()
@@ -327,21 +325,7 @@ def binomial(x):
     """The 3x3 binomial filter [1 2 1]^T [1 2 1] / 16 over the last two axes,
     edge-replicated: Blender's compositor Filter node, type Soften."""
     x = np.asarray(x, _F32)
-    y = np.empty_like(x)
-    # rows: [1 2 1] / 4
-    y[..., 1:-1, :] = x[..., :-2, :] + x[..., 2:, :]
-    y[..., 0, :] = x[..., 0, :] + x[..., min(1, x.shape[-2] - 1), :]
-    y[..., -1, :] = x[..., -1, :] + x[..., max(x.shape[-2] - 2, 0), :]
-    y += x
-    y += x
-    z = np.empty_like(y)
-    z[..., :, 1:-1] = y[..., :, :-2] + y[..., :, 2:]
-    z[..., :, 0] = y[..., :, 0] + y[..., :, min(1, y.shape[-1] - 1)]
-    z[..., :, -1] = y[..., :, -1] + y[..., :, max(y.shape[-1] - 2, 0)]
-    z += y
-    z += y
-    z *= _F32(1.0 / 16.0)
-    return z
+    return binomial_rows(x, 0, x.shape[-2], top=True, bottom=True)
 
 
 def step_weights(c):
@@ -443,7 +427,7 @@ def binomial_rows(x, i0, i1, top, bottom):
     return z
 
 
-def _level(g, c, t, pl, level, workers, desc, pool=None):
+def _level(g, c, t, pl, level, pool=None):
     a, sa = step_weights(c)
     if level >= pl.levels:
         # the coarsest level's steps are of coarse_dt: count the time in them
@@ -465,7 +449,7 @@ def _level(g, c, t, pl, level, workers, desc, pool=None):
         tc = restrict(t)
         tc -= _F32(pl.pre + pl.post)
         tc *= _F32(0.25)
-    uc = _level(gc, cc, tc, pl, level + 1, workers, desc, pool)
+    uc = _level(gc, cc, tc, pl, level + 1, pool)
     # prolongation of (cc u, cc) in one pass: bilinear, weighted by the coarse conductance
     packed = np.empty((C + 1,) + cc.shape, _F32)
     np.multiply(uc, cc, out=packed[:C])

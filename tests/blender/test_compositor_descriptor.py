@@ -72,8 +72,6 @@ def _reference(n, depth, **kw):
     if "method" not in kw and "plan" not in kw:
         if groups.pyramid_supported():
             kw["plan"] = multiscale.plan(kw.get("iterations", 0), shape=d.shape)
-            if "time_scale" in kw:
-                kw["time_scale"] = kw["time_scale"]
         else:
             kw["method"] = "explicit"
             kw.pop("time_scale", None)
