@@ -48,8 +48,7 @@ def pyramid_params(the_plan):
         level = the_plan.levels - r
         p = {"remaining": r, "pre": the_plan.pre, "post": the_plan.post,
              "coarse_steps": the_plan.coarse_steps, "coarse_dt": float(the_plan.coarse_dt),
-             "coarse_time": 0.25 / float(the_plan.coarse_dt),
-             "coarse_lambda": float(the_plan.coarse_dt) / 0.25, "child": child,
+             "child": child,
              "level_out": "coarse.Gradient" if r == 0 else "post.Gradient",
              "post_steps": [float(the_plan.pre + j) for j in range(1, the_plan.post + 1)],
              "time_shift": -0.25 * (the_plan.pre + the_plan.post)}
