@@ -105,6 +105,18 @@ class EXPRESSIVE_OT_line_layer_move(bpy.types.Operator):
         return {'FINISHED'}
 
 
+def _read_line_settings(op, scene):
+    """The engine, samples and line settings a frame job of ``op`` renders
+    with, after the scene's checks; refuses a scene with no enabled layer."""
+    st = scene.expressive
+    op._engine = None if st.engine == 'SCENE' else st.engine
+    op._samples = st.samples or None
+    passes.check_scene(scene, op._engine)
+    op._settings = lines_stage.LinesSettings.from_scene(scene)
+    if not op._settings.enabled:
+        raise ValueError("no line layer is enabled")
+
+
 class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
     """Render the current frame or the frame range and draw the line layers over it. Each frame
     is written as lines.<frame>.png (and one image per layer) into the output folder, or at the
@@ -136,12 +148,7 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
     def _prepare(self, context):
         scene = context.scene
         st = scene.expressive
-        self._engine = None if st.engine == 'SCENE' else st.engine
-        self._samples = st.samples or None
-        passes.check_scene(scene, self._engine)
-        self._settings = lines_stage.LinesSettings.from_scene(scene)
-        if not self._settings.enabled:
-            raise ValueError("no line layer is enabled")
+        _read_line_settings(self, scene)
         self._folder = export.resolve_folder(st.output_dir)
         self._scene = scene
         self._frames = export.frame_list(scene, st.frames if self.frames == 'SETTING' else self.frames)
@@ -326,12 +333,7 @@ class EXPRESSIVE_OT_bake_lines_gpencil(FrameJob, bpy.types.Operator):
         from ..blender.lines import gp_bake
         scene = context.scene
         st = scene.expressive
-        self._engine = None if st.engine == 'SCENE' else st.engine
-        self._samples = st.samples or None
-        passes.check_scene(scene, self._engine)
-        self._settings = lines_stage.LinesSettings.from_scene(scene)
-        if not self._settings.enabled:
-            raise ValueError("no line layer is enabled")
+        _read_line_settings(self, scene)
         self._scene = scene
         self._frames = export.frame_list(scene, st.frames if self.frames == 'SETTING' else self.frames)
         self._frame0 = scene.frame_current
