@@ -113,12 +113,15 @@ class TraceSettings:
     max_turn: float = 40.0            # degrees
     bridge: float = 9.0               # 2k + 1 px: the singular gap at a junction
     bridge_angle: float = 30.0        # degrees
+    near: float = 1.5                 # ends this close need not point at each other
+    absorb: float = 1.5               # a chain along a longer one within this is dropped
     smooth: float = 2.0               # sigma (px) of the smoothing along the chain
     tolerance: float = DEFAULT_TOLERANCE
     attribute_tolerance: float = 0.05
 
     def validate(self):
-        for name in ("band", "max_across", "bridge", "smooth", "tolerance", "attribute_tolerance"):
+        for name in ("band", "max_across", "bridge", "near", "absorb", "smooth", "tolerance",
+                     "attribute_tolerance"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v >= 0):
                 raise ValueError(f"trace setting {name} must be a finite number >= 0; got {v!r}")
@@ -167,7 +170,7 @@ def line_points(profiles, *, band=0.5, min_height=0.0, min_curvature=1e-4):
 
 
 # ---------------------------------------------------------------------------
-# links
+# neighbours, tangents and links
 
 
 def _dedupe(idx, xy, tan, shape, radius=0.35, cos_turn=0.77):
@@ -176,17 +179,15 @@ def _dedupe(idx, xy, tan, shape, radius=0.35, cos_turn=0.77):
     boundary between two pixels is found by both. Returns a keep mask."""
     H, W = shape
     n = idx.size
-    slot = np.full(H * W, -1, np.int64)
-    slot[idx] = np.arange(n)
+    slot = np.full((H + 2) * (W + 2), -1, np.int32)
     rows = idx // W
     cols = idx % W
+    pad = (rows + 1) * (W + 2) + cols + 1
+    slot[pad] = np.arange(n, dtype=np.int32)
     drop = np.zeros(n, bool)
     r2 = _F32(radius * radius)
     for dr, dc in ((0, 1), (1, -1), (1, 0), (1, 1)):   # later neighbours in row-major order
-        rr, cc = rows + dr, cols + dc
-        inside = (rr < H) & (cc >= 0) & (cc < W)
-        j = np.full(n, -1, np.int64)
-        j[inside] = slot[rr[inside] * W + cc[inside]]
+        j = slot[pad + dr * (W + 2) + dc]
         m = np.flatnonzero(j >= 0)
         jm = j[m]
         d = xy[jm] - xy[m]
@@ -197,45 +198,69 @@ def _dedupe(idx, xy, tan, shape, radius=0.35, cos_turn=0.77):
     return ~drop
 
 
-_WINDOW = [(dr, dc) for dr in range(-2, 3) for dc in range(-2, 3) if dr or dc]
+_WINDOW = np.array([(dr, dc) for dr in range(-2, 3) for dc in range(-2, 3) if dr or dc], np.int64)
 
 
-def _links(idx, xy, tan, shape, s):
-    """Mutual nearest-ahead links: (n, 2) int array, column 0 the link of the
-    end against the tangent, column 1 the end along it (-1: none)."""
+def _pairs(idx, shape):
+    """Every ordered pair ``(I, J)`` of distinct points whose pixels are
+    within a 5x5 window of each other (int arrays, grouped by I)."""
     H, W = shape
     n = idx.size
-    slot = np.full(H * W, -1, np.int64)
-    slot[idx] = np.arange(n)
-    rows = idx // W
-    cols = idx % W
-    best = np.full((n, 2), -1, np.int64)
-    score = np.full((n, 2), np.inf, _F32)
-    cos_turn = _F32(np.cos(np.radians(s.max_turn)))
-    max_across = _F32(s.max_across)
-    ar = np.arange(n)
-    for dr, dc in _WINDOW:
-        rr, cc = rows + dr, cols + dc
-        inside = (rr >= 0) & (rr < H) & (cc >= 0) & (cc < W)
-        j = np.full(n, -1, np.int64)
-        j[inside] = slot[rr[inside] * W + cc[inside]]
-        m = np.flatnonzero(j >= 0)
-        if m.size == 0:
-            continue
-        jm = j[m]
-        d = xy[jm] - xy[m]
-        t = tan[m]
-        along = d[:, 0] * t[:, 0] + d[:, 1] * t[:, 1]
-        across = d[:, 0] * t[:, 1] - d[:, 1] * t[:, 0]
-        par = np.abs(t[:, 0] * tan[jm, 0] + t[:, 1] * tan[jm, 1])
-        ok = (np.abs(across) <= max_across) & (par >= cos_turn) & (np.abs(along) > _F32(1e-3))
-        sc = along * along + 4 * across * across
-        end = (along > 0).astype(np.int64)
-        mm, jm, end, sc = m[ok], jm[ok], end[ok], sc[ok]
-        better = sc < score[mm, end]
-        mm, jm, end, sc = mm[better], jm[better], end[better], sc[better]
-        score[mm, end] = sc
-        best[mm, end] = jm
+    Wp = W + 4
+    slot = np.full((H + 4) * Wp, -1, np.int32)
+    pad = (idx // W + 2) * Wp + idx % W + 2
+    slot[pad] = np.arange(n, dtype=np.int32)
+    j = slot[pad[:, None] + (_WINDOW[:, 0] * Wp + _WINDOW[:, 1])[None, :]]
+    I, k = np.nonzero(j >= 0)
+    return I, j[I, k].astype(np.int64)
+
+
+def _tangents(xy, tan, I, J, radius=2.25, cos_same=0.7):
+    """Unit tangents from the skeleton points themselves: the main axis of
+    the second moments of the neighbours within ``radius`` px (directions
+    within 45 degrees, so a crossing line does not count), where there are
+    at least two and they are clearly elongated; the profile's own tangent
+    (perpendicular to theta) elsewhere, and for the sign. The profile
+    direction of ridges and valleys (the principal direction) need not be
+    perpendicular to the line in the image: linking along it alone breaks
+    oblique lines into pieces."""
+    n = len(xy)
+    d = (xy[J] - xy[I]).astype(np.float64)
+    ok = ((d * d).sum(1) <= radius * radius) & (np.abs((tan[I] * tan[J]).sum(1)) >= cos_same)
+    I, d = I[ok], d[ok]
+    a = np.bincount(I, d[:, 0] * d[:, 0], n)
+    b = np.bincount(I, d[:, 0] * d[:, 1], n)
+    c = np.bincount(I, d[:, 1] * d[:, 1], n)
+    cnt = np.bincount(I, minlength=n)
+    aniso = np.sqrt((a - c) ** 2 + 4 * b * b) / np.maximum(a + c, 1e-12)
+    ang = 0.5 * np.arctan2(2 * b, a - c)
+    g = np.stack((np.cos(ang), np.sin(ang)), 1).astype(_F32)
+    g *= np.where((g * tan).sum(1) < 0, _F32(-1), _F32(1))[:, None]
+    use = (cnt >= 2) & (aniso >= 0.5)
+    return np.where(use[:, None], g, tan)
+
+
+def _links(xy, tan, I, J, s):
+    """Mutual nearest-ahead links: (n, 2) int array, column 0 the link of the
+    end against the tangent, column 1 the end along it (-1: none)."""
+    n = len(xy)
+    d = xy[J] - xy[I]
+    t = tan[I]
+    along = d[:, 0] * t[:, 0] + d[:, 1] * t[:, 1]
+    across = d[:, 0] * t[:, 1] - d[:, 1] * t[:, 0]
+    par = np.abs(t[:, 0] * tan[J, 0] + t[:, 1] * tan[J, 1])
+    ok = ((np.abs(across) <= _F32(s.max_across)) & (par >= _F32(np.cos(np.radians(s.max_turn))))
+          & (np.abs(along) > _F32(1e-3)))
+    I, J, along, across = I[ok], J[ok], along[ok], across[ok]
+    sc = (along * along + 4 * across * across).astype(np.float64)     # < 16 in the window
+    key = 2 * I + (along > 0)
+    o = np.argsort(key * 16.0 + sc, kind="stable")
+    ks = key[o]
+    first = np.ones(ks.size, bool)
+    first[1:] = ks[1:] != ks[:-1]
+    best = np.full(2 * n, -1, np.int64)
+    best[ks[first]] = J[o[first]]
+    best = best.reshape(n, 2)
     # mutual: the end of j that faces i must pick i
     links = np.full((n, 2), -1, np.int64)
     for e in (0, 1):
@@ -245,73 +270,161 @@ def _links(idx, xy, tan, shape, s):
         ej = ((back[:, 0] * tan[j, 0] + back[:, 1] * tan[j, 1]) > 0).astype(np.int64)
         mutual = best[j, ej] == i
         links[i[mutual], e] = j[mutual]
-    del ar
     return links
 
 
+@dataclass
+class _Chains:
+    """Chains of points, flat: ``order`` the point indices chain after
+    chain, chain k is ``order[starts[k]:starts[k] + lens[k]]``."""
+
+    order: np.ndarray
+    starts: np.ndarray
+    lens: np.ndarray
+    closed: np.ndarray
+
+    def __len__(self):
+        return len(self.lens)
+
+    def heads(self):
+        return self.order[self.starts]
+
+    def tails(self):
+        return self.order[self.starts + self.lens - 1]
+
+    def chain_of(self, n):
+        """Chain index of every point (-1: in none) of ``n`` points."""
+        out = np.full(n, -1, np.int64)
+        out[self.order] = np.repeat(np.arange(len(self.lens)), self.lens)
+        return out
+
+    def select(self, keep):
+        keep = np.asarray(keep, bool)
+        lens = self.lens[keep]
+        starts = np.concatenate(([0], np.cumsum(lens)[:-1])).astype(np.int64)
+        mask = np.repeat(keep, self.lens)
+        return _Chains(self.order[mask], starts, lens, self.closed[keep])
+
+
+def _jump(ptr):
+    """Pointer jumping: follow ``ptr`` (self-loops at the roots) to the root
+    of every node; returns (root, steps to it)."""
+    far = ptr.copy()
+    steps = (far != np.arange(far.size)).astype(np.int64)
+    act = np.flatnonzero(far[far] != far)
+    while act.size:
+        f = far[act]
+        steps[act] += steps[f]
+        far[act] = far[f]
+        f = far[act]
+        act = act[far[f] != f]
+    return far, steps
+
+
 def _walk(links):
-    """Chains of point indices along the links: ``[(order array, closed)]``.
-    Every point is in exactly one chain. Each point leaves through the link
-    it did not enter by."""
+    """The chains and loops of a symmetric link graph of degree <= 2
+    (:class:`_Chains`), vectorised: node ``2 i + s`` is "at point i, leaving
+    through its link s"; its successor is the next point's node leaving
+    through the other link, so each chain is a path of nodes in each
+    direction (a loop a cycle). Pointer jumping finds the loops (and their
+    lowest node, where they are cut), then each node's tail and rank; of
+    the two directions of a chain the one with the lower tail (loops: lowest
+    node) is kept."""
     n = len(links)
-    a = links[:, 0].tolist()
-    b = links[:, 1].tolist()
-    seen = bytearray(n)
-    chains = []
-
-    def follow(start):
-        out = [start]
-        seen[start] = 1
-        prev, cur = start, (a[start] if a[start] >= 0 else b[start])
-        while cur >= 0:
-            if seen[cur]:
-                return out, cur == start
-            seen[cur] = 1
-            out.append(cur)
-            nxt = b[cur] if a[cur] == prev else a[cur]
-            prev, cur = cur, nxt
-        return out, False
-
-    deg = (links >= 0).sum(axis=1)
-    for st in np.flatnonzero(deg <= 1).tolist():
-        if not seen[st]:
-            chain, _ = follow(st)
-            chains.append((np.array(chain, np.int64), False))
-    for st in range(n):                    # what is left is closed loops
-        if not seen[st]:
-            chain, closed = follow(st)
-            chains.append((np.array(chain, np.int64), closed and len(chain) > 2))
-    return chains
-
-
-def _end_dirs(xy, tan, chain):
-    """Positions and outward unit directions of the two ends of a chain."""
-    p = xy[chain]
-    if len(chain) == 1:
-        t = tan[chain[0]]
-        return (p[0], -t), (p[0], t)
-    m = min(3, len(chain) - 1)
-    d0 = p[0] - p[m]
-    d1 = p[-1] - p[-1 - m]
-    d0 = d0 / max(float(np.hypot(*d0)), 1e-6)
-    d1 = d1 / max(float(np.hypot(*d1)), 1e-6)
-    return (p[0], d0), (p[-1], d1)
+    N = 2 * n
+    if n == 0:
+        z = np.zeros(0, np.int64)
+        return _Chains(z, z, z, np.zeros(0, bool))
+    j = links.reshape(-1)
+    has = np.flatnonzero(j >= 0)
+    i = has // 2
+    jj = j[has]
+    back = np.where(links[jj, 0] == i, 0, 1)
+    succ = np.full(N, -1, np.int64)
+    succ[has] = 2 * jj + 1 - back
+    # loops: nodes whose successors never end; their lowest node
+    nodes = np.arange(N)
+    nxt = succ.copy()
+    low = nodes.copy()
+    for _ in range(int(np.ceil(np.log2(N))) + 2):
+        live = np.flatnonzero(nxt >= 0)
+        if live.size == 0:
+            break
+        low[live] = np.minimum(low[live], low[nxt[live]])
+        nxt[live] = nxt[nxt[live]]
+    cyc = nxt >= 0
+    if cyc.any():
+        cut = cyc & (succ >= 0)
+        cut[cut] = succ[cut] == low[cut]
+        succ[cut] = -1
+    ptr = np.where(succ >= 0, succ, nodes)
+    tail, rank = _jump(ptr)
+    tkey = np.where(cyc, low, tail)
+    keep = np.flatnonzero(tkey < tkey[nodes ^ 1])  # one direction of each chain
+    k = keep[np.argsort(tkey[keep] * (N + 1) + (N - rank[keep]), kind="stable")]
+    tk = tkey[k]
+    first = np.ones(k.size, bool)
+    first[1:] = tk[1:] != tk[:-1]
+    starts = np.flatnonzero(first)
+    lens = np.diff(np.append(starts, k.size))
+    closed = cyc[k[starts]] & (lens > 2)
+    return _Chains(k // 2, starts.astype(np.int64), lens.astype(np.int64), closed)
 
 
-def _bridge(chains, links, xy, tan, s):
-    """Join chain ends across junction gaps (the rule of the module
-    docstring). Returns the new list of chains."""
-    open_ids = [c for c, (ch, closed) in enumerate(chains) if not closed]
-    if not open_ids or s.bridge <= 0:
-        return chains
-    P, D, owner = [], [], []
-    for c in open_ids:
-        e0, e1 = _end_dirs(xy, tan, chains[c][0])
-        P += [e0[0], e1[0]]
-        D += [e0[1], e1[1]]
-        owner += [c, c]
-    P = np.asarray(P, np.float64)
-    D = np.asarray(D, np.float64)
+def _absorb(ch, xy, tan, I, J, s):
+    """Drop the open chains lying along a longer one: every point within
+    ``s.absorb`` px of a point of a longer chain whose direction agrees
+    within ``s.bridge_angle`` (side detections of one line, which the
+    raster draws as one). Returns the kept chains."""
+    if s.absorb <= 0 or len(ch) == 0:
+        return ch
+    n = len(xy)
+    own = ch.chain_of(n)
+    ln = np.append(ch.lens, 0)
+    oi, oj = own[I], own[J]
+    d = xy[J] - xy[I]
+    ok = (oi >= 0) & (oj >= 0) & (oi != oj)
+    ok &= (d * d).sum(1) <= _F32(s.absorb ** 2)
+    ok &= np.abs((tan[I] * tan[J]).sum(1)) >= _F32(np.cos(np.radians(s.bridge_angle)))
+    ok &= (ln[oj] > ln[oi]) | ((ln[oj] == ln[oi]) & (oj < oi))
+    covered = np.zeros(n, bool)
+    covered[I[ok]] = True
+    full = np.bincount(own[own >= 0], covered[own >= 0], len(ch)) >= ch.lens
+    return ch.select(~(full & ~ch.closed))
+
+
+def _end_dirs(ch, xy, tan):
+    """Positions (m, 2) and outward unit directions (m, 2) of the two ends
+    of every chain, end 2k at its head, 2k + 1 at its tail: along the last
+    three links of chains of four points or more, else the point's tangent
+    turned outward."""
+    L = ch.lens
+    m = np.minimum(3, L - 1)
+    h, t = ch.heads(), ch.tails()
+    h_in = ch.order[ch.starts + m]
+    t_in = ch.order[ch.starts + L - 1 - m]
+    P = np.stack((xy[h], xy[t]), 1).reshape(-1, 2).astype(np.float64)
+    chord = np.stack((xy[h] - xy[h_in], xy[t] - xy[t_in]), 1).reshape(-1, 2).astype(np.float64)
+    tg = np.stack((tan[h], tan[t]), 1).reshape(-1, 2).astype(np.float64)
+    Ls = np.repeat(L, 2)
+    sgn = np.where((tg * chord).sum(1) < 0, -1.0, 1.0)
+    sgn[Ls == 1] = np.tile([-1.0, 1.0], len(L))[Ls == 1]
+    cn = np.hypot(chord[:, 0], chord[:, 1])
+    D = np.where(((Ls >= 4) & (cn > 1e-6))[:, None], chord / np.maximum(cn, 1e-6)[:, None],
+                 tg * sgn[:, None])
+    return P, D / np.maximum(np.hypot(D[:, 0], D[:, 1]), 1e-9)[:, None]
+
+
+def _bridge(ch, links, xy, tan, s, alive):
+    """Join chain ends across junction gaps and short breaks (the rule of
+    the module docstring). Returns the new chains (of the ``alive``
+    points)."""
+    opened = np.flatnonzero(~ch.closed)
+    if opened.size == 0 or s.bridge <= 0:
+        return ch
+    sub = ch.select(~ch.closed)
+    P, D = _end_dirs(sub, xy, tan)
+    owner = np.repeat(np.arange(len(sub)), 2)
     m = len(P)
     G = float(s.bridge)
     cosa = np.cos(np.radians(s.bridge_angle))
@@ -337,33 +450,32 @@ def _bridge(chains, links, xy, tan, s):
             cand_i.append(i[keep])
             cand_j.append(j[keep])
     if not cand_i:
-        return chains
+        return ch
     i = np.concatenate(cand_i)
     j = np.concatenate(cand_j)
-    own_i = np.asarray(owner)[i]
-    own_j = np.asarray(owner)[j]
+    own_i = owner[i]
+    own_j = owner[j]
     same = own_i == own_j
-    # a chain's own two ends: only chains long enough to be a loop
-    lens = np.array([len(chains[c][0]) for c in range(len(chains))])
     v = P[j] - P[i]
     dist = np.hypot(v[:, 0], v[:, 1])
     u = v / np.maximum(dist, 1e-9)[:, None]
     face_i = (D[i] * u).sum(1)
     face_j = -(D[j] * u).sum(1)
     agree = -(D[i] * D[j]).sum(1)
-    near = dist < 0.5
-    ok = (dist <= G) & (agree >= cosa) & (near | ((face_i >= cosa) & (face_j >= cosa)))
-    ok &= ~same | (lens[own_i] >= 4)
+    near = dist <= s.near
+    face_i = np.where(near, 1.0, face_i)
+    face_j = np.where(near, 1.0, face_j)
+    ok = (dist <= G) & (agree >= cosa) & (face_i >= cosa) & (face_j >= cosa)
+    ok &= ~same | (sub.lens[own_i] >= 4)          # a chain's own two ends: a loop
     if not ok.any():
-        return chains
+        return ch
     i, j, dist = i[ok], j[ok], dist[ok]
-    cost = dist * (3.0 - np.where(near[ok], 1, face_i[ok]) - np.where(near[ok], 1, face_j[ok])
-                   - agree[ok]) + dist * 0.01
+    cost = (3.0 - face_i[ok] - face_j[ok] - agree[ok]) + dist / G
     order = np.argsort(cost, kind="stable")
     used = np.zeros(m, bool)
     partner = np.full(m, -1, np.int64)
-    # union-find over chains so that no join makes a second loop of open chains
-    parent = list(range(len(chains)))
+    # union-find over chains so that a chain closes at most once
+    parent = list(range(len(sub)))
 
     def root(x):
         while parent[x] != x:
@@ -372,11 +484,11 @@ def _bridge(chains, links, xy, tan, s):
         return x
 
     closes = set()
-    for k in order.tolist():
-        a, b = int(i[k]), int(j[k])
+    own = owner.tolist()
+    for a, b in zip(i[order].tolist(), j[order].tolist()):
         if used[a] or used[b]:
             continue
-        ra, rb = root(owner[a]), root(owner[b])
+        ra, rb = root(own[a]), root(own[b])
         if ra == rb:
             if ra in closes:
                 continue
@@ -388,62 +500,74 @@ def _bridge(chains, links, xy, tan, s):
         used[a] = used[b] = True
         partner[a], partner[b] = b, a
     if not used.any():
-        return chains
-    # Join at point level: each joined end's point links to its partner's point
-    # through a free link slot, then the chains are walked again.
+        return ch
+    # join at point level: each joined end's point links to its partner's
+    # point through a free link, then the chains are walked again
     links = links.copy()
-    pt = np.array([chains[owner[e]][0][0 if e % 2 == 0 else -1] for e in range(m)], np.int64)
+    pt = np.stack((sub.heads(), sub.tails()), 1).reshape(-1)
     for e in np.flatnonzero(partner >= 0).tolist():
         p, q = pt[e], pt[partner[e]]
-        slot = 0 if links[p, 0] < 0 else 1
-        links[p, slot] = q
-    return _walk(links)
+        links[p, 0 if links[p, 0] < 0 else 1] = q
+    new = _walk(links)
+    return new.select(alive[new.heads()])
 
 
 # ---------------------------------------------------------------------------
 # smoothing and simplification
 
 
-def _smooth(xy, chains, passes):
-    """[1 2 1] / 4 along each chain, ``passes`` times; open chains keep their
-    end points. Returns the concatenated, smoothed points and the offsets."""
-    lens = np.array([len(c) for c, _ in chains], np.int64)
-    starts = np.concatenate(([0], np.cumsum(lens)[:-1])) if len(lens) else np.zeros(0, np.int64)
-    order = np.concatenate([c for c, _ in chains]) if chains else np.zeros(0, np.int64)
-    p = xy[order].astype(np.float64)
-    if passes <= 0 or p.size == 0:
-        return p, starts, lens, order
+def _smooth(xy, ch, sigma):
+    """Positions along every chain smoothed at once (see the module
+    docstring); open chains keep their end points. Returns (N, 2) float64
+    in the order of ``ch.order``."""
+    p = xy[ch.order].astype(np.float64)
+    if sigma <= 0 or p.size == 0:
+        return p
     N = len(p)
     k = np.arange(N)
     prev = k - 1
     nxt = k + 1
+    s0 = ch.starts
+    e = ch.starts + ch.lens - 1
+    cl = ch.closed
+    prev[s0] = np.where(cl, e, s0)
+    nxt[e] = np.where(cl, s0, e)
     fixed = np.zeros(N, bool)
-    for (c, closed), s0, ln in zip(chains, starts, lens):
-        e = s0 + ln - 1
-        if closed:
-            prev[s0] = e
-            nxt[e] = s0
-        else:
-            prev[s0] = s0
-            nxt[e] = e
-            fixed[s0] = fixed[e] = True
+    fixed[s0[~cl]] = True
+    fixed[e[~cl]] = True
+    # Gaussian of sigma px along the chain (binomial passes of variance 1/2),
+    # "twiced" (2 G - G G): flat response to second order at low frequencies,
+    # so curves keep their radius, corners round off by about sigma / 2.
+    n_pass = max(1, int(round(2 * float(sigma) ** 2)))
+
+    inner = np.ones(N, bool)
+    inner[s0] = False
+    inner[e] = False
+    ends = np.flatnonzero(~inner & ~fixed)           # loop ends: wrap around
+
     def blur(a):
         for _ in range(n_pass):
-            b = 0.25 * (a[prev] + 2 * a + a[nxt])
+            b = np.empty_like(a)
+            b[1:-1] = 0.25 * (a[:-2] + a[2:]) + 0.5 * a[1:-1]
+            b[ends] = 0.25 * (a[prev[ends]] + a[nxt[ends]]) + 0.5 * a[ends]
             b[fixed] = a[fixed]
             a = b
         return a
 
-    # Gaussian of sigma px along the chain (binomial passes of variance 1/2),
-    # "twiced" (2 G - G G): flat response to second order at low frequencies,
-    # so curves keep their radius, corners round off by about sigma / 2.
-    n_pass = max(1, int(round(2 * float(passes) ** 2)))
     g = blur(p)
-    p = 2 * g - blur(g)
-    return p, starts, lens, order
+    return 2 * g - blur(g)
 
 
-def _simplify(pts, attrs, starts, lens, closed, tol, atol):
+def _seg_argmax(vals, first, cnt):
+    """Index of the (first) largest value of each segment
+    ``vals[first[k]:first[k] + cnt[k]]`` (every cnt > 0) and the values."""
+    mx = np.maximum.reduceat(vals, first)
+    pos = np.arange(vals.size)
+    cand = np.where(vals >= np.repeat(mx, cnt), pos, vals.size)
+    return np.minimum.reduceat(cand, first), mx
+
+
+def _simplify(pts, attrs, ch, tol, atol):
     """Douglas-Peucker on every chain at once. ``pts`` (N, 2), ``attrs``
     (N, A) with their own tolerances ``atol`` (A,) (one tol unit of error
     at atol). Returns a bool mask of the kept points."""
@@ -451,56 +575,61 @@ def _simplify(pts, attrs, starts, lens, closed, tol, atol):
     keep = np.zeros(N, bool)
     if N == 0:
         return keep
-    keep[starts] = True
-    keep[starts + lens - 1] = True
-    A, B = [], []
-    for s0, ln, cl in zip(starts.tolist(), lens.tolist(), closed):
-        e = s0 + ln - 1
-        if ln < 3:
-            continue
-        if cl:
-            # split at the point farthest from the start, which is kept
-            d = np.hypot(*(pts[s0:e + 1] - pts[s0]).T)
-            f = s0 + int(np.argmax(d))
-            keep[f] = True
-            A += [s0, f]
-            B += [f, e]
-            # the closing segment e -> s0 is a straight edge between kept points
-        else:
-            A.append(s0)
-            B.append(e)
-    A = np.asarray(A, np.int64)
-    B = np.asarray(B, np.int64)
+    s0 = ch.starts
+    e = ch.starts + ch.lens - 1
+    keep[s0] = True
+    keep[e] = True
+    big = ch.lens >= 3
+    op = big & ~ch.closed
+    A = [s0[op]]
+    B = [e[op]]
+    cl = np.flatnonzero(big & ch.closed)
+    if cl.size:
+        # a loop is split at the point farthest from its start, which is kept
+        # (the closing segment e -> s0 is a straight edge between kept points)
+        cs, cn = s0[cl], ch.lens[cl]
+        inner = np.repeat(cs, cn) + np.arange(cn.sum()) - np.repeat(np.cumsum(cn) - cn, cn)
+        d = np.hypot(*(pts[inner] - pts[np.repeat(cs, cn)]).T)
+        first = np.concatenate(([0], np.cumsum(cn)[:-1]))
+        f, _ = _seg_argmax(d, first, cn)
+        f = inner[f]
+        keep[f] = True
+        A += [cs, f]
+        B += [f, e[cl]]
+    A = np.concatenate(A)
+    B = np.concatenate(B)
     tol = float(tol)
     atol = np.asarray(atol, np.float64)
+    # only the attributes that vary anywhere can exceed their tolerance
+    var = np.flatnonzero(np.ptp(attrs, axis=0) > 0) if len(attrs) else np.zeros(0, np.int64)
+    scaled = [attrs[:, c] * (tol / atol[c]) for c in var.tolist()]
+    px, py = pts[:, 0], pts[:, 1]
     while A.size:
         cnt = B - A - 1
         sel = cnt > 0
         A, B, cnt = A[sel], B[sel], cnt[sel]
         if A.size == 0:
             break
-        seg = np.repeat(np.arange(A.size), cnt)
-        inner = np.repeat(A + 1, cnt) + (np.arange(cnt.sum()) - np.repeat(np.cumsum(cnt) - cnt, cnt))
-        a, b = A[seg], B[seg]
-        pa, pb = pts[a], pts[b]
-        ab = pb - pa
-        L2 = (ab * ab).sum(1)
-        t = np.where(L2 > 1e-12, ((pts[inner] - pa) * ab).sum(1) / np.maximum(L2, 1e-12), 0.0)
-        t = np.clip(t, 0, 1)
-        proj = pa + t[:, None] * ab
-        err = np.hypot(*(pts[inner] - proj).T)
-        if attrs.shape[1]:
-            ti = ((inner - a) / (b - a))[:, None]
-            interp = attrs[a] + ti * (attrs[b] - attrs[a])
-            aerr = (np.abs(attrs[inner] - interp) / atol).max(1) * tol
-            err = np.maximum(err, aerr)
-        # per segment: max error and where
-        orderk = np.lexsort((-err, seg))
         first = np.concatenate(([0], np.cumsum(cnt)[:-1]))
-        top = orderk[first]
-        emax = err[top]
+        inner = np.repeat(A + 1 - first, cnt) + np.arange(cnt.sum())
+        a = np.repeat(A, cnt)
+        b = np.repeat(B, cnt)
+        ax, ay = px[a], py[a]
+        abx, aby = px[b] - ax, py[b] - ay
+        qx, qy = px[inner] - ax, py[inner] - ay
+        L2 = abx * abx + aby * aby
+        t = np.clip((qx * abx + qy * aby) / np.maximum(L2, 1e-12), 0, 1)
+        qx -= t * abx
+        qy -= t * aby
+        err = np.sqrt(qx * qx + qy * qy)
+        if scaled:
+            ti = (inner - a) / (b - a)
+            for v in scaled:
+                va = v[a]
+                np.maximum(err, np.abs(v[inner] - va - ti * (v[b] - va)), out=err)
+        top, emax = _seg_argmax(err, first, cnt)
         split = emax > tol
-        mid = inner[top][split]
+        mid = inner[top[split]]
         keep[mid] = True
         A = np.concatenate((A[split], mid))
         B = np.concatenate((mid, B[split]))
@@ -584,16 +713,20 @@ def trace_profiles(profiles, *, width=1.0, opacity=1.0, color=(0.0, 0.0, 0.0), s
                             np.asarray(c, np.float64).reshape(-1, 3)), axis=1)
     keep = _dedupe(idx, xy, tan, shape)
     idx, xy, tan, attrs = idx[keep], xy[keep], tan[keep], attrs[keep]
-    links = _links(idx, xy, tan, shape, s)
-    chains = _walk(links)
-    chains = _bridge(chains, links, xy, tan, s)
-    pts, starts, lens, order = _smooth(xy, chains, s.smooth)
-    at = attrs[order]
-    closed = [cl for _, cl in chains]
+    I, J = _pairs(idx, shape)
+    tan = _tangents(xy, tan, I, J)
+    links = _links(xy, tan, I, J, s)
+    ch = _walk(links)
+    ch = _absorb(ch, xy, tan, I, J, s)
+    alive = np.zeros(len(xy), bool)
+    alive[ch.order] = True
+    ch = _bridge(ch, links, xy, tan, s, alive)
+    pts = _smooth(xy, ch, s.smooth)
+    at = attrs[ch.order]
     atol = np.array([s.tolerance] + [s.attribute_tolerance] * 4)
-    keep = _simplify(pts, at, starts, lens, closed, s.tolerance, atol)
+    keep = _simplify(pts, at, ch, s.tolerance, atol)
     out = []
-    for s0, ln, cl in zip(starts.tolist(), lens.tolist(), closed):
+    for s0, ln, cl in zip(ch.starts.tolist(), ch.lens.tolist(), ch.closed.tolist()):
         k = np.flatnonzero(keep[s0:s0 + ln]) + s0
         if cl and len(k) > 1 and np.allclose(pts[k[0]], pts[k[-1]]):
             k = k[:-1]
