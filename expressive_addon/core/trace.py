@@ -113,19 +113,21 @@ class TraceSettings:
     max_turn: float = 40.0            # degrees
     bridge: float = 9.0               # 2k + 1 px: the singular gap at a junction
     bridge_angle: float = 30.0        # degrees
-    near: float = 1.5                 # ends this close need not point at each other
+    near: float = 1.5                 # ends side by side within this join (a step, a kink)
+    kink_angle: float = 60.0          # degrees: ends within `near` px turning up to this join
+    speck: float = 2.5                # a chain shorter than this near a longer one is dropped
     absorb: float = 1.5               # a chain along a longer one within this is dropped
     smooth: float = 2.0               # sigma (px) of the smoothing along the chain
     tolerance: float = DEFAULT_TOLERANCE
     attribute_tolerance: float = 0.05
 
     def validate(self):
-        for name in ("band", "max_across", "bridge", "near", "absorb", "smooth", "tolerance",
+        for name in ("band", "max_across", "bridge", "near", "absorb", "speck", "smooth", "tolerance",
                      "attribute_tolerance"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v >= 0):
                 raise ValueError(f"trace setting {name} must be a finite number >= 0; got {v!r}")
-        for name in ("max_turn", "bridge_angle"):
+        for name in ("max_turn", "bridge_angle", "kink_angle"):
             v = getattr(self, name)
             if not (np.isfinite(v) and 0 <= v <= 90):
                 raise ValueError(f"trace setting {name} must be in [0, 90] degrees; got {v!r}")
@@ -390,6 +392,20 @@ def _absorb(ch, xy, tan, I, J, s):
     covered = np.zeros(n, bool)
     covered[I[ok]] = True
     full = np.bincount(own[own >= 0], covered[own >= 0], len(ch)) >= ch.lens
+    # specks: chains under `speck` px long with every point within `speck` px
+    # of a longer chain, whatever its direction (a blot on that line)
+    if s.speck > 0:
+        p = xy[ch.order].astype(np.float64)
+        seg = np.hypot(*np.diff(p, axis=0).T)
+        seg[(ch.starts + ch.lens - 1)[:-1]] = 0             # no segment between chains
+        arc = np.add.reduceat(np.append(seg, 0), ch.starts) if len(seg) else np.zeros(len(ch))
+        arc = np.where(ch.lens > 1, arc, 0.0)
+        short = np.append(arc < s.speck, False)
+        near = (oi >= 0) & (oj >= 0) & (oi != oj) & short[oi] & ~short[oj]
+        near &= (d * d).sum(1) <= _F32(s.speck ** 2)
+        cov2 = np.zeros(n, bool)
+        cov2[I[near]] = True
+        full |= np.bincount(own[own >= 0], cov2[own >= 0], len(ch)) >= ch.lens
     return ch.select(~(full & ~ch.closed))
 
 
@@ -462,15 +478,23 @@ def _bridge(ch, links, xy, tan, s, alive):
     face_i = (D[i] * u).sum(1)
     face_j = -(D[j] * u).sum(1)
     agree = -(D[i] * D[j]).sum(1)
-    near = dist <= s.near
-    face_i = np.where(near, 1.0, face_i)
-    face_j = np.where(near, 1.0, face_j)
-    ok = (dist <= G) & (agree >= cosa) & (face_i >= cosa) & (face_j >= cosa)
-    ok &= ~same | (sub.lens[own_i] >= 4)          # a chain's own two ends: a loop
+    lat_i = np.abs(v[:, 0] * D[i, 1] - v[:, 1] * D[i, 0])       # j's end off i's line
+    lat_j = np.abs(v[:, 0] * D[j, 1] - v[:, 1] * D[j, 0])
+    cos_kink = np.cos(np.radians(s.kink_angle))
+    # (a) aligned: tangents agree, each end points at the other, or the ends
+    #     are side by side within `near` px across (a step in the line)
+    side = ((np.maximum(lat_i, lat_j) <= s.near)
+            & (np.minimum((D[i] * v).sum(1), -(D[j] * v).sum(1)) >= -s.near))
+    fi = np.where(side, np.maximum(face_i, cosa), face_i)
+    fj = np.where(side, np.maximum(face_j, cosa), face_j)
+    aligned = (dist <= G) & (agree >= cosa) & (fi >= cosa) & (fj >= cosa)
+    # (b) a kink: ends within `near` px whose tangents agree within kink_angle
+    kink = ~aligned & (dist <= s.near) & (agree >= cos_kink)
+    ok = (aligned | kink) & (~same | (sub.lens[own_i] >= 4))     # own two ends: a loop
     if not ok.any():
         return ch
-    i, j, dist = i[ok], j[ok], dist[ok]
-    cost = (3.0 - face_i[ok] - face_j[ok] - agree[ok]) + dist / G
+    cost = np.where(aligned, 3.0 - fi - fj - agree, 3.0 + (1.0 - agree)) + dist / G
+    i, j, cost = i[ok], j[ok], cost[ok]
     order = np.argsort(cost, kind="stable")
     used = np.zeros(m, bool)
     partner = np.full(m, -1, np.int64)
