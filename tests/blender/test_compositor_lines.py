@@ -4,13 +4,16 @@ For every line kind (and two of them on the GPU device too, the code the
 viewport compositor runs), the group's profiles (offset, height, curvature,
 validity) on small analytic frames are compared with ``lines.features``,
 ``lines.singularity`` and ``lines.extract_profiles`` on the same inputs,
-and its ink layer with ``brushes.profile_ink`` of the NumPy profiles.
+and its ink layer with ``core.line_gather.ink`` of the NumPy profiles (the
+gather forms of hysteresis and brush stamping).
 Tolerances: the same pixels have a profile (at most 0.5 % of them differ,
 where a cubic's maximum sits on the sampled range's edge), skeleton
 positions within 0.05 px (99 % within 0.01 px; the issue asks 0.5 px:
 float32 rounding grows where a cubic's maximum is ill-conditioned),
 heights within 1e-3 of their range (99 % within 1e-4), curvatures within
-1e-2 (99 % within 1e-3), ink alpha within 1e-2 (it follows the offsets). A two-pixel frame border is left out
+1e-2 (99 % within 1e-3), ink alpha within 1e-2 (it follows the offsets) on
+all but 0.5 % of the pixels (a skeleton on a pixel boundary picks the other
+pixel). A two-pixel frame border is left out
 (the compositor and NumPy treat the edge differently). Blender 5.x only:
 4.5's compositor has no bilinear displacement, and the group refuses to
 build there with a message that says so.
@@ -24,7 +27,7 @@ bpy = pytest.importorskip("bpy")
 import compositor_eval as ce  # noqa: E402
 from expressive_addon.blender import compat
 from expressive_addon.blender.compositor import groups
-from expressive_addon.core import brushes, descriptor, line_layers, line_metrics, lines  # noqa: E402
+from expressive_addon.core import brushes, descriptor, line_gather, line_layers, line_metrics, lines  # noqa: E402
 
 W, H = 64, 48
 B = (slice(2, -2),) * 2
@@ -114,20 +117,24 @@ def test_profiles_and_ink_match_numpy(kind, iterations, device):
 
 
 @pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
-def test_ink_layer_is_profile_ink_and_lays_over_the_image():
+def _mostly_within(err, tol=1e-2, share=0.005):
+    e = err[B]
+    return e.max() <= 1.0 and (e > tol).mean() <= share
+
+
+def test_ink_layer_is_gathered_ink_and_lays_over_the_image():
     n, depth, img = _scene_maps()
     desc, p = _reference("contour", n, depth, img, 0, 4)
     res = ce.evaluate(groups.LINES, {"Depth": depth, "Image": img, "Silhouette": desc.silhouette}, ["Layer.A", "Layer.R", "Image.G"],
                       size=(W, H), camera=True, params=groups.lines_params("contour", 4, 0),
                       values={"Size": 2.5, "Threshold": 0.0005, "Colour": [1.0, 0.0, 0.0, 1.0],
                               "Opacity": 0.8})
-    ref = brushes.profile_ink(p, 2.5, threshold=0.0005, opacity=0.8)
+    ref, _seed = line_gather.ink(p, 2.5, threshold=0.0005, opacity=0.8, min_length=8.0)
     assert ref.max() > 0.75 and (ref > 0.5).sum() > 100
-    err = np.abs(res["Layer.A"] - ref)
-    assert err[B].max() < 1e-2
-    assert np.abs(res["Layer.R"] - ref)[B].max() < 1e-2          # premultiplied red ink
+    assert _mostly_within(np.abs(res["Layer.A"] - ref))
+    assert _mostly_within(np.abs(res["Layer.R"] - ref))          # premultiplied red ink
     # green over the image: image * (1 - alpha) + 0
-    assert np.abs(res["Image.G"] - img[..., 1] * (1 - ref))[B].max() < 1e-2
+    assert _mostly_within(np.abs(res["Image.G"] - img[..., 1] * (1 - ref)))
     # every pixel the NumPy renderer inks is within a pixel of the compositor's ink
     # (which also draws where the splat ink breaks, between pixels at silhouettes)
     splat = brushes.render(p, "ink", size=2.5, ink_width=1.0, min_height=0.0005)[..., 3]
@@ -148,11 +155,11 @@ def test_ramp_colour_follows_the_profile_height():
                       params=groups.lines_params("contour", 4, 0, "ramp"),
                       values={"Size": 2.5, "Ramp Low Colour": list(low) + [1.0],
                               "Ramp High Colour": list(high) + [1.0], "Ramp Low": lo, "Ramp High": hi})
-    alpha = brushes.profile_ink(p, 2.5)
-    t = np.clip((p.height - lo) / (hi - lo), 0, 1)
+    alpha, seed = line_gather.ink(p, 2.5, min_length=8.0)
+    t = np.clip((seed[2] - lo) / (hi - lo), 0, 1)     # the height of the nearest skeleton's line
     for ch, key in ((0, "Layer.R"), (2, "Layer.B")):
         ref = (low[ch] + (high[ch] - low[ch]) * t) * alpha
-        assert np.abs(res[key] - ref)[B].max() < 1e-2
+        assert _mostly_within(np.abs(res[key] - ref))
     drawn = alpha > 0.5
     assert (t[drawn] < 0.3).any() and (t[drawn] > 0.7).any()     # both ends of the ramp show
 
@@ -175,9 +182,9 @@ def test_pencil_and_airbrush_are_profile_gathered(mode):
                       params=groups.lines_params("ridge", 4, 0, "fixed", mode),
                       values={"Size": 3.0, "Height Scale": hs, "Softness": 1.2, "Sigma Scale": 0.15})
     kw = dict(height_scale=hs, pencil_sigma=1.2, sigma_scale=0.15)
-    ref = brushes.profile_gathered(p, mode, 3.0, **kw)
+    ref = brushes.profile_gathered(p, mode, 3.0, **kw) * line_gather.kept(p, 0.0, 0.0)
     assert ref.max() > 0.5
-    assert np.abs(res["Layer.A"] - ref)[B].max() < 1e-2
+    assert _mostly_within(np.abs(res["Layer.A"] - ref))
     splat = brushes.render(p, mode, size=3.0, **kw)[..., 3]
     if mode == "pencil":
         on = (ref > 0.3) | (splat > 0.3)

@@ -72,11 +72,14 @@ def descriptor_params(iterations, shape=None):
             "pyramid": pyramid_params(pl)}
 
 
-def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=None):
+def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=None, *,
+                 min_length=8.0, size=3.0):
     """Build parameters of one line layer's group: ``steps`` diffusion steps
     of its height field (run as the multiscale plan of ``core.multiscale``
     for a frame of ``shape`` (H, W); ridges and valleys take the
-    descriptor's)."""
+    descriptor's), and the gathers of ``core.line_gather`` for a layer of
+    ``min_length`` and brush ``size`` px at that frame size: the doubling
+    levels of its *Strong* search and the ink's spreading passes."""
     if mode not in MODES:
         raise ValueError("mode must be one of %s; got %r" % (", ".join(MODES), mode))
     if kind not in KINDS:
@@ -86,8 +89,10 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=Non
     k = int(samples)
     P = core_lines.cubic_fit_weights(k)
     from ...core import multiscale
+    from ...core import line_gather
     steps = int(steps) if kind not in ("ridge", "valley") else 0
     shape = None if shape is None else [int(shape[0]), int(shape[1])]
+    levels = line_gather.strength_levels(min_length)
     return {
         "kind": kind, "colour": colour, "mode": mode, "samples": k, "samples_plus_one": float(k + 1),
         "samples_plus_eps": float(k) + 1e-6, "taps": 2 * k + 1,
@@ -97,6 +102,8 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=Non
         "steps": steps, "iterations": float(steps), "iterations_or_one": float(max(steps, 1e-6)),
         "pyramid": pyramid_params(multiscale.plan(steps, shape=shape)), "shape": shape,
         "sobel_compat": 0 if compat.IS_5 else 1,
+        "strength_levels": levels, "strength_dist": [float(2 ** k) for k in range(levels)],
+        "spread_passes": line_gather.spread_passes(size) if mode == "ink" else 0,
     }
 
 
@@ -104,8 +111,10 @@ def ensure_descriptor_group(iterations, shape=None):
     return node_builder.ensure_group(DESCRIPTOR, params=descriptor_params(iterations, shape))
 
 
-def ensure_lines_group(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=None):
+def ensure_lines_group(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=None, *,
+                       min_length=8.0, size=3.0):
     if not lines_supported():
         raise RuntimeError("the compositor lines need Blender 5.x (4.5's compositor has no bilinear "
                            "displacement); on %s use the Python lines stage" % bpy.app.version_string)
-    return node_builder.ensure_group(LINES, params=lines_params(kind, samples, steps, colour, mode, shape))
+    return node_builder.ensure_group(LINES, params=lines_params(kind, samples, steps, colour, mode, shape,
+                                                                min_length=min_length, size=size))

@@ -233,9 +233,10 @@ def layer_limits(layer):
                    % layer.mode.title())
     if layer.footprint != 'disk':
         out.append("the %s footprint is drawn as a round brush" % layer.footprint.lower())
-    if layer.strong > layer.threshold or layer.min_length > 0:
-        out.append("no hysteresis or minimum length (specks are kept): the compositor cannot "
-                   "follow lines; raise Threshold instead")
+    if layer.min_length > 0:
+        out.append("Minimum Length is not applied: the compositor cannot follow a line to measure "
+                   "it (Strong is looked for along the line's tangent within that length; a "
+                   "profile draws only where its skeleton lies on the line)")
     noisy = [n for n, v in (("colour jitter", layer.color_jitter), ("wobble", layer.wobble),
                             ("wobble rotation", layer.wobble_rotation)) if v > 0]
     if noisy:
@@ -292,10 +293,14 @@ def layer_values(scene, layer):
     W, h = _build_size(scene)
     steps = spec.effective_iterations(h, h / float(_height_100(scene)))
     colour = {'RENDER': "render", 'RAMP': "ramp"}.get(layer.color_source, "fixed")
-    params = groups.lines_params(layer.kind, layer.samples, steps, colour, layer.mode, (h, W))
+    ratio = h / float(_height_100(scene))
+    params = groups.lines_params(layer.kind, layer.samples, steps, colour, layer.mode, (h, W),
+                                 min_length=float(layer.min_length) * ratio,
+                                 size=float(layer.size) * max(1.0, ratio))
     ref = spec.reference_height
     values = {"Iterations": float(params["steps"]), "Reference Height": float(h),
               "Threshold": float(spec.threshold) * ref,
+              "Strong": max(float(spec.strong), float(spec.threshold)) * ref,
               "Size": float(layer.size), "Colour": _linear(layer.color) + [1.0],
               "Ramp Low Colour": _linear(layer.ramp_low) + [1.0],
               "Ramp High Colour": _linear(layer.ramp_high) + [1.0],
@@ -764,9 +769,10 @@ def _sync(scene, tree, out, rl):
         node["expressive_layer"] = i
         params, values = layer_values(scene, layer)
         if node.node_tree is None or _params_of(node.node_tree) != params:
-            _use_group(tree, node, groups.ensure_lines_group(params["kind"], params["samples"],
-                                                             params["steps"], params["colour"],
-                                                             params["mode"], params["shape"]))
+            _use_group(tree, node, groups.ensure_lines_group(
+                params["kind"], params["samples"], params["steps"], params["colour"], params["mode"],
+                params["shape"], min_length=float(layer.min_length) * h / float(_height_100(scene)),
+                size=float(layer.size) * max(1.0, h / float(_height_100(scene)))))
         node.label = "Expressive Lines: %s" % layer.name
         node.location = (out.location.x - 260 * (len(layers) - i) - 40, out.location.y - 500)
         _set_inputs(node, values, layer_drivers(scene, layer, i), scene)
