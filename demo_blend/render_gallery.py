@@ -205,8 +205,10 @@ def render_turntable_animation(out_dir, blend_dir, percentage, samples, engine, 
     return written
 
 
-def render_styles(stem, scene, frame, desc, out_dir, percentage, samples, engines, log):
-    """Every shading style on every mesh of ``scene``, per engine, beside the plain render.
+def render_styles(stem, scene, frame, desc, out_dir, percentage, samples, engines, log,
+                  only=None, done=None):
+    """Every shading style on every mesh of ``scene``, per engine, beside the plain render
+    (``only``: those style ids alone, in that order; ``done(path)`` is called after each).
 
     The styles read this frame's descriptor (``desc``) in screen space; their
     curvature scale is set so that the 90th percentile of |H| maps to tanh(1).
@@ -217,7 +219,10 @@ def render_styles(stem, scene, frame, desc, out_dir, percentage, samples, engine
     scene.cycles.shading_system = True  # OSL, for Light Warping (Cycles on the CPU)
     meshes = [o for o in scene.objects if o.type == 'MESH']
     written = []
-    for style_id, _group, st in materials.styles():
+    styles = materials.styles()
+    if only is not None:
+        styles = sorted((s for s in styles if s[0] in only), key=lambda s: list(only).index(s[0]))
+    for style_id, _group, st in styles:
         for engine in engines:
             if compat.normalise_engine(engine) not in [compat.normalise_engine(e) for e in st["engines"]]:
                 continue
@@ -239,6 +244,8 @@ def render_styles(stem, scene, frame, desc, out_dir, percentage, samples, engine
             path = os.path.join(out_dir, "%s_style_%s_%s.png" % (stem, style_id.lower(), engine.lower()))
             written.append(images.write_png(path, visualise.linear_to_srgb(p.beauty[..., :3])))
             log("  %s %s (%s): %.1f s" % (stem, st["label"], engine, time.time() - t0))
+            if done is not None:
+                done(path)
     return written
 
 
@@ -301,7 +308,7 @@ def _two_lamps(scene):
 
 
 def render_deferred(stem, scene, frame, desc, out_dir, percentage, samples, engines, log,
-                    two_lamps=False):
+                    two_lamps=False, only=None, done=None):
     """The deferred (compositor) form of every shading style that has one, beside
     :func:`render_styles`: ``<stem>_deferred_<style>_<engine>.png``.
 
@@ -315,12 +322,15 @@ def render_deferred(stem, scene, frame, desc, out_dir, percentage, samples, engi
     cartoon and radiance scaling under a warm lamp from the left and a cool one
     from the right, on the first engine: ``<stem>_deferred_two_lamps_<style>.png``.
     The scene is left as it was (the add-on is registered for the renders if it
-    is not).
+    is not). ``only``: those deferred styles alone (where this Blender runs them);
+    ``done(path)`` is called after each file written.
     """
     import expressive_addon
     from expressive_addon.blender.compositor import setup
     keys = _deferred_keys(setup)
-    skipped = [k for k in setup.DEFERRED_GROUPS if k not in keys]
+    wanted = list(setup.DEFERRED_GROUPS) if only is None else list(only)
+    keys = [k for k in wanted if k in keys]
+    skipped = [k for k in wanted if k not in keys]
     if skipped:
         log("  %s deferred: %s need Blender 5.x here (skipped)" % (
             stem, ", ".join(setup.deferred_label(k) for k in skipped)))
@@ -400,6 +410,8 @@ def render_deferred(stem, scene, frame, desc, out_dir, percentage, samples, engi
                 bpy.ops.render.render(write_still=True)
                 written.append(path)
                 log("  %s deferred %s (%s): %.1f s" % (stem, what, engine, time.time() - t0))
+                if done is not None:
+                    done(path)
             finally:
                 setup.remove(scene)
 
