@@ -488,6 +488,7 @@ def _bridge(ch, links, xy, tan, s, alive):
     fi = np.where(side, np.maximum(face_i, cosa), face_i)
     fj = np.where(side, np.maximum(face_j, cosa), face_j)
     aligned = (dist <= G) & (agree >= cosa) & (fi >= cosa) & (fj >= cosa)
+    aligned &= np.maximum(lat_i, lat_j) <= np.maximum(s.near, 0.25 * dist)   # not a side jog
     # (b) a kink: ends within `near` px whose tangents agree within kink_angle
     kink = ~aligned & (dist <= s.near) & (agree >= cos_kink)
     ok = (aligned | kink) & (~same | (sub.lens[own_i] >= 4))     # own two ends: a loop

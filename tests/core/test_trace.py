@@ -57,6 +57,34 @@ def ridge_field(n, lines_, sigma=1.5):
     return lines.smooth_skeleton(lines.extract_profiles(h, th, g))
 
 
+def segment_profiles(n, segments, reach=1.0):
+    """Exact profiles of straight segments ``((x0, y0), (x1, y1))`` in frame
+    coordinates (x right, y down, pixel centres at +0.5): every pixel within
+    ``reach`` px of a segment (the nearest one) has its skeleton point on it.
+    Tests the tracer's merge rule apart from what the profile fit resolves
+    (two ridges 3 px apart are one profile maximum at k = 4)."""
+    row, col = np.mgrid[0:n, 0:n].astype(np.float64)
+    qx, qy = col + 0.5, row + 0.5
+    best = np.full((n, n), np.inf)
+    off = np.zeros((n, n))
+    direction = np.zeros((n, n, 2))
+    for (x0, y0), (x1, y1) in segments:
+        L = np.hypot(x1 - x0, y1 - y0)
+        tx, ty = (x1 - x0) / L, (y1 - y0) / L
+        nx, ny = -ty, tx
+        t = (qx - x0) * tx + (qy - y0) * ty
+        dist = (qx - x0) * nx + (qy - y0) * ny
+        win = (t >= 0) & (t <= L) & (np.abs(dist) <= reach) & (np.abs(dist) < best)
+        best[win] = np.abs(dist[win])
+        off[win] = -dist[win]                      # skeleton = pixel + offset * direction
+        direction[win] = (nx, -ny)                 # direction in (x right, y up)
+    valid = np.isfinite(best)
+    f = np.float32
+    return lines.Profiles(offset=off.astype(f), height=valid.astype(f),
+                          curvature=-valid.astype(f), step=np.ones((n, n), f),
+                          direction=direction.astype(f), valid=valid)
+
+
 def dense(stroke, step=0.05):
     """Points every ``step`` px along a stroke's polyline."""
     p = stroke.points.astype(np.float64)
@@ -144,6 +172,76 @@ def test_crossing_lines_each_stay_one_path_through_the_junction():
         t = (pts[:, 0] - 0.5 - x0) * np.cos(ang) - (pts[:, 1] - 0.5 - y0) * np.sin(ang)
         assert t.min() < -40 and t.max() > 40          # through the junction, both sides
     assert len(strokes) == 2
+
+
+def _along(strokes, x0, y0, ang):
+    return [((s.points[:, 0] - x0) * np.cos(ang) + (s.points[:, 1] - y0) * np.sin(ang)) for s in strokes]
+
+
+@pytest.mark.parametrize("gap", [1.0, 6.0])
+def test_a_short_gap_along_a_straight_line_joins_into_one_path(gap):
+    """The merge rule: ends that point at each other (within 30 degrees, tangents
+    agreeing within 30 degrees) across up to 9 px join, so a line broken for
+    ``gap`` px is one path that spans both pieces."""
+    ang = 0.2
+    c, s = np.cos(ang), np.sin(ang)
+    x0, y0 = 8.3, 30.6
+    a = ((x0, y0), (x0 + 50 * c, y0 + 50 * s))
+    b = ((x0 + (50 + gap) * c, y0 + (50 + gap) * s), (x0 + 100 * c, y0 + 100 * s))
+    p = segment_profiles(128, [a, b])
+    assert len(trace.trace_profiles(p, width=2.0, settings=trace.TraceSettings(bridge=0, near=0)
+                                    )) == (1 if gap <= 1 else 2)        # the gap is real
+    strokes = trace.trace_profiles(p, width=2.0)
+    assert len(strokes) == 1 and not strokes[0].closed
+    t = _along(strokes, x0, y0, ang)[0]
+    assert t.min() < 1 and t.max() > 99
+    assert len(strokes[0]) == 2                 # and it is straight: its two ends
+
+
+@pytest.mark.parametrize("layout", ["side_by_side", "overlapping", "end_to_end"])
+def test_two_parallel_lines_3px_apart_do_not_join(layout):
+    """Side by side, overlapping by 10 px, or one starting 6 px after the other
+    ends (a 3 px side jog, which the rule refuses: an end must lie within
+    max(1.5 px, gap / 4) of the other's tangent line), two parallel lines 3 px
+    apart stay two paths."""
+    ang = 0.2
+    c, s = np.cos(ang), np.sin(ang)
+    x0, y0 = 8.3, 30.6
+    nx, ny = -s * 3.0, c * 3.0
+    t0, t1 = {"side_by_side": ((0, 100), (0, 100)), "overlapping": ((0, 55), (45, 100)),
+              "end_to_end": ((0, 47), (53, 100))}[layout]
+    seg = lambda t, dx=0.0, dy=0.0: ((x0 + t[0] * c + dx, y0 + t[0] * s + dy),  # noqa: E731
+                                     (x0 + t[1] * c + dx, y0 + t[1] * s + dy))
+    p = segment_profiles(128, [seg(t0), seg(t1, nx, ny)])
+    strokes = trace.trace_profiles(p, width=2.0)
+    assert len(strokes) == 2
+    for st, (lo, hi) in zip(sorted(strokes, key=lambda st: st.points[:, 1].mean()), (t0, t1)):
+        t = _along([st], x0, y0, ang)[0]
+        assert abs(t.min() - lo) < 1.5 and abs(t.max() - hi) < 1.5
+
+
+def test_crossing_segments_stay_one_path_each_side_and_a_t_keeps_its_bar():
+    """The same merge rule at junctions on exact skeletons: at a crossing with
+    its centre 3 px missing on both lines, each line is one path through it;
+    with a stem that stops 2 px short of a bar, the bar stays whole and the
+    stem is its own path (a T needs two)."""
+    cx, cy = 64.2, 63.7
+    arms = []
+    for ang in (0.3, 0.3 + 1.4):
+        c, s = np.cos(ang), np.sin(ang)
+        arms += [((cx - 50 * c, cy - 50 * s), (cx - 3 * c, cy - 3 * s)),
+                 ((cx + 3 * c, cy + 3 * s), (cx + 50 * c, cy + 50 * s))]
+    strokes = trace.trace_profiles(segment_profiles(128, arms), width=2.0)
+    assert len(strokes) == 2
+    for st in strokes:
+        r = np.hypot(st.points[:, 0] - cx, st.points[:, 1] - cy)
+        assert r.max() > 49 and len(st) == 2          # both arms, one straight path
+    bar = ((14.0, 40.3), (114.0, 40.3))
+    stem = ((64.3, 43.0), (64.3, 110.0))
+    strokes = trace.trace_profiles(segment_profiles(128, [bar, stem]), width=2.0)
+    assert len(strokes) == 2
+    xs = sorted(np.ptp(st.points[:, 0]) for st in strokes)
+    assert xs[1] > 98 and xs[0] < 1
 
 
 def test_t_junction_keeps_the_bar_whole():
