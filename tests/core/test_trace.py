@@ -434,3 +434,25 @@ def test_trace_layer_uses_the_raster_layers_profiles():
     assert not p.valid[80:, 80:].any()
     speckless = LayerSpec(kind="contour", size=2.0, min_length=0.0, strong=0.0)
     assert len(trace.trace_layer(speckless, inp).strokes) >= 2     # the speck is a line now
+
+
+@pytest.mark.parametrize("background", [np.inf, 9.0])
+def test_axis_aligned_silhouette_is_drawn_and_traces_one_closed_path(background):
+    """An axis-aligned box against the sky (or a wall): the skeleton lies on the
+    boundary between two pixels. profiles_of used to drop the whole silhouette
+    as a speck (its hysteresis length counted the pixels within 0.5 px of the
+    skeleton before the skeleton smoothing, and the cubic fit alone puts such
+    a skeleton 0.66 px from both): no raster line and no path."""
+    n = 96
+    depth = np.full((n, n), background, np.float32)
+    depth[20:70, 15:80] = 5.0
+    spec = LayerSpec(kind="contour", size=2.0)            # default min_length (8 px)
+    inp = FrameInputs(depth=depth)
+    from expressive_addon.core.line_layers import render_layer
+    ink = render_layer(spec, inp)[..., 3] > 0.5
+    assert ink.sum() > 350                                 # the rim, about 2 x 230 px
+    layer = trace.trace_layer(spec, inp)
+    assert len(layer.strokes) == 1 and layer.strokes[0].closed
+    x, y = layer.strokes[0].points.T
+    assert abs(x.min() - 15) < 0.2 and abs(x.max() - 80) < 0.2
+    assert abs(y.min() - 20) < 0.2 and abs(y.max() - 70) < 0.2
