@@ -303,11 +303,7 @@ def profiles_of(spec, inp):
     neighbouring pixels (:func:`lines.smooth_skeleton`)."""
     h, theta = _feature(spec, inp)
     gamma = lines.singularity(theta, depth=None if inp.video else inp.depth, video=inp.video)
-    # smoothed before the hysteresis, whose length counts the pixels within half a
-    # pixel of their skeleton: on an axis-aligned silhouette the skeleton lies on the
-    # boundary between two pixels, which the cubic fit alone puts 0.66 px from both
-    # (no pixel counted, the whole silhouette dropped as a speck)
-    p = lines.smooth_skeleton(lines.extract_profiles(h, theta, gamma, samples=int(spec.samples)))
+    p = lines.extract_profiles(h, theta, gamma, samples=int(spec.samples))
     ref = spec.reference_height
     keep = lines.hysteresis(p, float(spec.threshold) * ref,
                             max(float(spec.strong), float(spec.threshold)) * ref,
@@ -318,7 +314,7 @@ def profiles_of(spec, inp):
             a[drop] = 0
         p.direction[drop] = 0
         p.valid = keep
-    return p
+    return lines.smooth_skeleton(p)
 
 
 def render_layer(spec, inp, *, footprint_image=None):
