@@ -10,23 +10,32 @@ pure NumPy, with no bpy:
 1. **Points.** The pixels whose own centre lies within ``band`` (0.5) px of
    their skeleton, with a profile the brush draws: about one per pixel of
    line, each at its sub-pixel skeleton point, not at its centre.
-2. **Links.** Each point has two ends, along its tangent and against it.
-   Each end picks the nearest point ahead of it in a 5x5 window whose
-   skeleton lies within ``max_across`` px of the tangent line and whose
-   direction is within ``max_turn`` of its own; a link is kept only when
-   the end it reaches picks it back (mutual). Every point then has at most
-   two links: the links form chains and closed loops (a loop closes when
-   its links go all the way round).
-3. **Junctions** (the rule, also in ``docs/lines.md``). Lines that cross
-   or meet are not linked to each other: their directions differ, and the
-   profile fit gives no skeleton at the junction itself (it is singular,
-   thesis 7.2). A chain end is then joined to another chain end (or to its
-   own other end, closing a loop) when the gap is at most ``bridge`` px,
-   both ends point at each other within ``bridge_angle`` and their
-   tangents agree within it too; the best-aligned pairs are joined first,
-   each end once. At a crossing the straight continuation wins, so each
-   line goes on through the crossing as one path; at a T the stem ends at
-   the bar, and the bar stays one path.
+2. **Links.** Each point's tangent is the main axis of the skeleton
+   points around it (:func:`_tangents`; the profile's own tangent where
+   they are too few or not elongated). Each point has two ends, along its
+   tangent and against it. Each end picks the nearest point ahead of it in
+   a 5x5 window whose skeleton lies within ``max_across`` px of the tangent
+   line and whose direction is within ``max_turn`` of its own; a link is
+   kept only when the end it reaches picks it back (mutual). Every point
+   then has at most two links: the links form chains and closed loops,
+   walked by pointer jumping (:func:`_walk`).
+3. **Merging fragments** (the rule, also in ``docs/lines.md``). Open
+   chains lying along a longer chain (every point within ``absorb`` px,
+   direction within ``bridge_angle``) and specks (shorter than ``speck`` px,
+   every point within ``speck`` px of a longer chain) are dropped. Lines
+   that cross or meet are not linked to each other (their directions
+   differ, and the profile fit gives no skeleton at the junction itself: it
+   is singular, thesis 7.2). Two chain ends (or a chain's own two ends,
+   closing a loop) join when either (a) *aligned*: the gap is at most
+   ``bridge`` px, their outward directions are opposite within
+   ``bridge_angle``, each points at the other within it or they lie side by
+   side (within ``near`` px across), and each is within max(``near``,
+   gap / 4) of the other's tangent line; or (b) *a kink*: within ``near`` px
+   of each other, directions opposite within ``kink_angle``. The
+   best-aligned pairs are joined first (aligned before kinks), each end
+   once. At a crossing the straight continuation wins, so each line goes on
+   through the crossing as one path; at a T the stem ends at the bar, and
+   the bar stays one path.
 4. **Smoothing and simplification.** Positions are smoothed along each
    chain (``smooth`` passes of a [1 2 1] / 4 filter: the pixel staircase of
    point-sampled passes goes, a circle of radius R shrinks by about
@@ -40,9 +49,11 @@ x right, y down, the image's top-left corner at (0, 0), so the centre of
 pixel (row r, column c) is (c + 0.5, r + 0.5). Width is in pixels (the
 stroke's full width), opacity in [0, 1], colour display-referred RGB.
 
-Speed: vectorised over points except the walk along the links (a Python
-loop over points, about 1 us each) and the bridging of chain ends (over
-ends). ``benchmarks/vector.py`` prints the time per layer at 1920x1080.
+Speed: vectorised over points (no Python loop over points or chains but
+the greedy pairing of the candidate joins, a few hundred per frame, and the
+construction of the :class:`Stroke` objects). At 1920x1080 on the scan and
+relief demos a layer traces in 0.015-0.15 s on one core of a shared 2-core
+machine (``benchmarks/vector.py``).
 """
 
 from __future__ import annotations
