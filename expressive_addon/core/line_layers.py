@@ -317,11 +317,13 @@ def profiles_of(spec, inp):
     return lines.smooth_skeleton(p)
 
 
-def render_layer(spec, inp, *, footprint_image=None):
+def render_layer(spec, inp, *, footprint_image=None, profiles=None):
     """Premultiplied RGBA (H, W, 4) float32 of one layer, opacity applied.
 
     ``footprint_image``: an (h, w) array used when ``spec.footprint`` is not a
-    built-in footprint name (the caller loads the image)."""
+    built-in footprint name (the caller loads the image). ``profiles``: this
+    layer's :func:`profiles_of` on this frame when the caller has them (the
+    vector tracing reads the same ones), so they are not computed twice."""
     spec.validate(f"layer {spec.name!r}")
     shape = inp.shape
     _check_inputs(spec, inp)
@@ -329,7 +331,7 @@ def render_layer(spec, inp, *, footprint_image=None):
     if spec.size > max(H, W):
         raise ValueError(f"layer {spec.name!r}: footprint size {spec.size:g} px is larger than the "
                          f"{W}x{H} image")
-    p = profiles_of(spec, inp)
+    p = profiles_of(spec, inp) if profiles is None else profiles
     ref = spec.reference_height
     px = _pixel_scale(inp)
     fp = spec.footprint

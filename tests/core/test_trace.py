@@ -460,3 +460,17 @@ def test_axis_aligned_silhouette_is_drawn_and_traces_one_closed_path(background)
     x, y = layer.strokes[0].points.T
     assert abs(x.min() - 15) < 0.2 and abs(x.max() - 80) < 0.2
     assert abs(y.min() - 20) < 0.2 and abs(y.max() - 70) < 0.2
+
+
+def test_render_layer_reuses_the_profiles_the_tracing_reads():
+    """One profiles_of per layer and frame serves the raster layer and the
+    tracing: render_layer(profiles=) draws exactly what it draws alone."""
+    from expressive_addon.core.line_layers import render_layer
+    n = 64
+    row, col = np.mgrid[0:n, 0:n].astype(np.float64)
+    depth = np.where(np.hypot(row - 30.2, col - 31.7) < 20.3, 5.0, np.inf).astype(np.float32)
+    spec = LayerSpec(kind="contour", size=2.0)
+    inp = FrameInputs(depth=depth)
+    p = profiles_of(spec, inp)
+    assert np.array_equal(render_layer(spec, inp, profiles=p), render_layer(spec, inp))
+    assert len(trace.trace_layer(spec, inp, profiles=p).strokes) == 1
