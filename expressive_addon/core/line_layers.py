@@ -305,9 +305,11 @@ def profiles_of(spec, inp):
     gamma = lines.singularity(theta, depth=None if inp.video else inp.depth, video=inp.video)
     p = lines.extract_profiles(h, theta, gamma, samples=int(spec.samples))
     ref = spec.reference_height
-    keep = lines.hysteresis(p, float(spec.threshold) * ref,
-                            max(float(spec.strong), float(spec.threshold)) * ref,
-                            min_length=float(spec.min_length) * _pixel_scale(inp))
+    low = float(spec.threshold) * ref
+    high = max(float(spec.strong), float(spec.threshold)) * ref
+    min_length = float(spec.min_length) * _pixel_scale(inp)
+    keep = lines.hysteresis(_length_profiles(p) if min_length > 0 else p, low, high,
+                            min_length=min_length)
     drop = p.valid & ~keep
     if drop.any():
         for a in (p.offset, p.height, p.curvature):
@@ -315,6 +317,26 @@ def profiles_of(spec, inp):
         p.direction[drop] = 0
         p.valid = keep
     return lines.smooth_skeleton(p)
+
+
+def _length_profiles(p):
+    """The profiles :func:`lines.hysteresis` measures a line's length on (its
+    pixels within half a pixel of their skeleton, about one per pixel of
+    line). On an axis-aligned silhouette the skeleton lies on the boundary
+    between two pixels, which the cubic fit alone puts 0.66 px from both: no
+    pixel counted, and the whole line was dropped as a speck. Where the
+    smoothed skeleton (:func:`lines.smooth_skeleton`) is within half a pixel
+    and the fit's is not, the pixel counts with the smoothed offset when its
+    skeleton lies ahead of it along its direction (both offsets > 0): of the two
+    pixels either side of a boundary, one counts. Every other pixel, and the
+    profiles drawn, are the fit's."""
+    s = lines.smooth_skeleton(p)
+    fix = p.valid & (p.offset > 0.5) & (p.offset <= 1.0)
+    fix &= (s.offset > 0) & (s.offset <= _F32(0.5 + 1e-3))
+    if not fix.any():
+        return p
+    return lines.Profiles(offset=np.where(fix, _F32(0.5), p.offset).astype(_F32), height=p.height,
+                          curvature=p.curvature, step=p.step, direction=p.direction, valid=p.valid)
 
 
 def render_layer(spec, inp, *, footprint_image=None, profiles=None):

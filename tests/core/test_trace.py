@@ -175,7 +175,8 @@ def test_crossing_lines_each_stay_one_path_through_the_junction():
 
 
 def _along(strokes, x0, y0, ang):
-    return [((s.points[:, 0] - x0) * np.cos(ang) + (s.points[:, 1] - y0) * np.sin(ang)) for s in strokes]
+    c, s_ = np.cos(ang), np.sin(ang)
+    return [(s.points[:, 0] - x0) * c + (s.points[:, 1] - y0) * s_ for s in strokes]
 
 
 @pytest.mark.parametrize("gap", [1.0, 6.0])
@@ -436,17 +437,15 @@ def test_trace_layer_uses_the_raster_layers_profiles():
     assert len(trace.trace_layer(speckless, inp).strokes) >= 2     # the speck is a line now
 
 
-@pytest.mark.xfail(strict=True, reason="known bug, not fixed here: lines.hysteresis counts a "
-                   "line's length as its pixels within 0.5 px of the skeleton, before "
-                   "smooth_skeleton; on an axis-aligned silhouette the cubic fit puts the "
-                   "pixel-boundary skeleton 0.66 px from both pixels, so the length is 0 and "
-                   "the whole silhouette is dropped as a speck (raster and vectors)")
 @pytest.mark.parametrize("background", [np.inf, 9.0])
 def test_axis_aligned_silhouette_is_drawn_and_traces_one_closed_path(background):
     """An axis-aligned box against the sky (or a wall): the skeleton lies on the
-    boundary between two pixels. With min_length 0 it draws and traces as one
-    closed path within 0.1 px of the box (checked by hand); with the default
-    min_length the layer is empty (the xfail reason)."""
+    boundary between two pixels. profiles_of dropped the whole silhouette as a
+    speck (the hysteresis length counts the pixels within 0.5 px of the
+    skeleton, and the cubic fit alone puts such a skeleton 0.66 px from both):
+    no raster line and no path. It now draws and traces as one closed path
+    within 0.2 px of the box, and the 28 px speck of
+    test_trace_layer_uses_the_raster_layers_profiles still goes at min_length 30."""
     n = 96
     depth = np.full((n, n), background, np.float32)
     depth[20:70, 15:80] = 5.0
