@@ -73,9 +73,10 @@ class Item:
     path (a :data:`PATHS` key), producer (a :data:`PRODUCERS` key) and its
     cost in seconds on this 2-core machine (5.2; for the progress estimate)."""
 
-    def __init__(self, file, group, title, sentence, path, producer, cost):
+    def __init__(self, file, group, title, sentence, path, producer, cost, optional=False):
         self.file, self.group, self.title, self.sentence = file, group, title, sentence
         self.path, self.producer, self.cost = path, producer, cost
+        self.optional = optional      # left out where the run would pass its time budget
 
     def __repr__(self):
         return "Item(%r)" % self.file
@@ -128,8 +129,9 @@ def plan(compositor_lines=None):
              "Blender's own render of the rock, Cycles: the frame every picture beside it "
              "starts from.", "render", "scan_freestyle", 16),
         Item("scan_freestyle.png", "lines", "Freestyle",
-             "Blender's built-in lines, default line set, on the same render: every bump "
-             "becomes a broken stroke.", "freestyle", "scan_freestyle", 22),
+             "Blender's built-in lines, default line set, on the same render: the outline, "
+             "doubled and broken where bumps graze it, and nothing inside.", "freestyle",
+             "scan_freestyle", 22),
     ]
     for name, why in SCAN_PRESETS:
         slug = render_gallery.preset_slug(name)
@@ -148,7 +150,7 @@ def plan(compositor_lines=None):
         items.append(Item("scan_python_comic_ink.png", "lines", "Comic ink, Python stage",
                           "The same preset through the Python stage (render --preset, "
                           "materials and NumPy lines) instead of the compositor.",
-                          "python", "scan_python", 25))
+                          "python", "scan_python", 25, optional=True))
     return items
 
 
@@ -370,6 +372,9 @@ def write_page(out_dir, items, note="", elapsed=None):
 # --------------------------------------------------------------------------
 # the run
 
+#: Seconds the default run should stay within (the issue's five minutes, less a margin).
+BUDGET = 270
+
 
 def _clock(seconds):
     m, s = divmod(int(round(max(seconds, 0))), 60)
@@ -392,12 +397,17 @@ class Progress:
             return
         self.done.append(item)
         elapsed = time.time() - self.t0
-        spent = sum(it.cost for it in self.done)
-        left = sum(it.cost for it in self.items if it not in self.done)
-        estimate = left * (elapsed / spent) if spent else left
+        estimate = self.left()
         self.log("[%2d/%d] %s elapsed, about %s left: %s (%s, %s)" % (
             len(self.done), len(self.items), _clock(elapsed), _clock(estimate), item.title,
             PATHS[item.path], name))
+
+
+    def left(self):
+        """Seconds the items not done yet should take, at this run's speed so far."""
+        spent = sum(it.cost for it in self.done)
+        left = sum(it.cost for it in self.items if it not in self.done)
+        return left * ((time.time() - self.t0) / spent) if spent else left
 
 
 class _Context:
@@ -419,6 +429,9 @@ def main(argv=None):
     ap.add_argument("--scale", type=float, default=1.0,
                     help="resolution factor (relief 640x480, scan 960x720 at 1)")
     ap.add_argument("--quiet", action="store_true", help="only the progress lines")
+    ap.add_argument("--budget", type=float, default=BUDGET,
+                    help="seconds: optional pictures are left out where the estimate passes it "
+                         "(0: never)")
     args = ap.parse_args(argv)
     t0 = time.time()
 
@@ -448,6 +461,16 @@ def main(argv=None):
     ctx = _Context(args.out, args.blend_dir, args.samples, args.scale, detail)
     for key, producer in PRODUCERS.items():
         mine = [it for it in items if it.producer == key]
+        extra = [it for it in mine if it.optional]
+        if extra and args.budget and time.time() - t0 + progress.left() > args.budget:
+            for it in extra:
+                items.remove(it)
+            mine = [it for it in mine if not it.optional]
+            skipped = ("left out %s: this run would pass %d s with %s (the machine is slower "
+                       "than usual now)" % (", ".join(it.file for it in extra), args.budget,
+                                            "them" if len(extra) > 1 else "it"))
+            log(skipped)
+            note = (note + " " if note else "") + skipped[0].upper() + skipped[1:] + "."
         if mine:
             producer(mine, ctx, progress)
     missing = [it.file for it in items if not os.path.isfile(os.path.join(args.out, it.file))]
