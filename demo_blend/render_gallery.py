@@ -75,6 +75,12 @@ DEFAULT_PERCENTAGE = 75
 SCENE_PERCENTAGE = {"scan": 100}
 
 
+#: Rough minutes per part of the full gallery on 2 cores (for the progress estimate
+#: only; styled scenes without their styles count 30 %).
+SCENE_MINUTES = {"relief": 6.0, "wavy": 0.7, "turntable": 4.5, "deforming": 0.8, "scan": 3.5,
+                 "animation": 1.5}
+
+
 #: Descriptor settings of the gallery (pixel units: the automatic level of detail).
 DESCRIPTOR = dict(foreshortening=0.4, iterations=10)
 
@@ -763,9 +769,22 @@ def main(argv=None):
     if bad:
         ap.error("unknown scene(s) %s; choose from %s" % (", ".join(bad), ", ".join(names)))
     todo = [(n, f) for n, f in GALLERY if not only or n in only]
+    t_start = time.time()
+    weights = {n: SCENE_MINUTES.get(n, 1.0) * (1.0 if args.style_engines or n not in STYLED
+                                               else 0.3) for n, _ in todo}
+    if not args.no_animation and "turntable" in weights:
+        weights["animation"] = SCENE_MINUTES["animation"]
+    finished = []          # the parts done (scene names, "animation")
 
     def log(msg):
-        print(msg, flush=True)
+        """Every line with the elapsed time and an estimate of what remains (from the
+        parts' rough weights, scaled by this run's speed once a part is done)."""
+        elapsed = time.time() - t_start
+        done_w = sum(weights[k] for k in finished)
+        left_w = sum(w for k, w in weights.items() if k not in finished)
+        left = left_w * (elapsed / done_w if done_w else 60.0)
+        print("[%d:%02d, about %d min left] %s" % (elapsed // 60, elapsed % 60,
+                                                   int(round(left / 60.0)), msg), flush=True)
 
     os.makedirs(os.path.join(args.out, "passes"), exist_ok=True)
     log("building demo scenes into %s" % args.blend_dir)
@@ -777,11 +796,13 @@ def main(argv=None):
         written += render_scene(name, frames, args.out, args.blend_dir, pct,
                                 args.samples, args.engine, log,
                                 tuple(e for e in args.style_engines.split(",") if e))
+        finished.append(name)
     if not args.no_animation and any(n == "turntable" for n, _ in todo):
         log("turntable animation with lines (%d frames)" % len(ANIMATION_FRAMES))
         written += render_turntable_animation(args.out, args.blend_dir,
                                               args.percentage or DEFAULT_PERCENTAGE,
                                               args.samples, args.engine, log)
+        finished.append("animation")
     written.append(write_index(args.out, written))
     log("wrote %d files into %s" % (len(written), args.out))
     return written
