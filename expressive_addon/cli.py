@@ -307,6 +307,7 @@ def _render_lines_frames(scene, frames, folder, overwrite, svg=False):
             warnings = []
             inputs = lines_stage.frame_inputs(
                 p, settings, warnings, matrices=lines_stage.object_matrices(scene, p.object_names))
+            inputs.keep_profiles = svg          # the SVGs trace the layers' own profiles
             comp, layers = lines_stage.draw(inputs, settings)
             if svg:
                 from .blender.lines import svg_stage

@@ -317,6 +317,7 @@ def run(args, out, err):
         t0 = time.perf_counter()
         try:
             inp = load_frame(args, f)
+            inp.keep_profiles = bool(args.svg)  # the SVGs trace the layers' own profiles
             comp, layers = lines_stage.draw(inp, settings)
             if args.svg:                # before the composite, which marks the frame done
                 from .blender.lines import svg_stage

@@ -214,6 +214,10 @@ class FrameInputs:
                 size, pencil softness, wobble, minimum length) and their diffusion
                 steps are defined at 100 % and follow it, so a 50 % preview shows
                 the same lines as the final frame, only smaller.
+    keep_profiles  True: :func:`profiles_of` keeps each line definition's
+                profiles on this object, so the raster layer and its vector
+                tracing (``--svg``) compute them once (about 50 MB per layer
+                at 1920x1080, held as long as the object).
     """
 
     normal: np.ndarray = None
@@ -224,6 +228,8 @@ class FrameInputs:
     anchor: np.ndarray = None
     video: bool = False
     pixel_scale: float = 1.0
+    keep_profiles: bool = False
+    profiles_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     def get_descriptor(self):
         if callable(self.descriptor):
@@ -300,7 +306,22 @@ def profiles_of(spec, inp):
     line is drawn where it stays above ``threshold * height_scale``, reaches
     ``max(strong, threshold) * height_scale`` somewhere and is at least
     ``min_length`` px long) and the skeleton positions agreed between
-    neighbouring pixels (:func:`lines.smooth_skeleton`)."""
+    neighbouring pixels (:func:`lines.smooth_skeleton`). With
+    ``inp.keep_profiles`` they are computed once per line definition and
+    frame (the caller must not modify them)."""
+    key = None
+    if getattr(inp, "keep_profiles", False):
+        key = (spec.kind, spec.iterations, spec.scale, spec.samples, spec.height_scale,
+               spec.threshold, spec.strong, spec.min_length)
+        if key in inp.profiles_cache:
+            return inp.profiles_cache[key]
+    p = _profiles_of(spec, inp)
+    if key is not None:
+        inp.profiles_cache[key] = p
+    return p
+
+
+def _profiles_of(spec, inp):
     h, theta = _feature(spec, inp)
     gamma = lines.singularity(theta, depth=None if inp.video else inp.depth, video=inp.video)
     p = lines.extract_profiles(h, theta, gamma, samples=int(spec.samples))

@@ -176,6 +176,7 @@ class EXPRESSIVE_OT_render_lines(FrameJob, bpy.types.Operator):
                 inputs = lines_stage.frame_inputs(
                     p, self._settings, self._warnings,
                     matrices=lines_stage.object_matrices(self._scene, p.object_names))
+                inputs.keep_profiles = bool(self._scene.expressive.lines_write_svg)
                 comp, layers = lines_stage.draw(
                     inputs, self._settings,
                     progress=lambda k, n, name: self._progress(context, self._i, 1 + k / max(n, 1)))

@@ -473,3 +473,26 @@ def test_render_layer_reuses_the_profiles_the_tracing_reads():
     p = profiles_of(spec, inp)
     assert np.array_equal(render_layer(spec, inp, profiles=p), render_layer(spec, inp))
     assert len(trace.trace_layer(spec, inp, profiles=p).strokes) == 1
+
+
+def test_kept_profiles_are_computed_once_for_the_raster_and_the_tracing(monkeypatch):
+    """FrameInputs(keep_profiles=True): Render Lines and the render / lines
+    commands with --svg draw the layer and trace it from one profiles_of."""
+    from expressive_addon.core import line_layers
+    n = 64
+    row, col = np.mgrid[0:n, 0:n].astype(np.float64)
+    depth = np.where(np.hypot(row - 30.2, col - 31.7) < 20.3, 5.0, np.inf).astype(np.float32)
+    spec = LayerSpec(kind="contour", size=2.0)
+    calls = []
+    real = lines.extract_profiles
+    monkeypatch.setattr(lines, "extract_profiles", lambda *a, **k: calls.append(1) or real(*a, **k))
+    alone = line_layers.render_layer(spec, FrameInputs(depth=depth))
+    assert len(calls) == 1
+    inp = FrameInputs(depth=depth, keep_profiles=True)
+    rgba = line_layers.render_layer(spec, inp)
+    layer = trace.trace_layer(spec, inp)
+    assert len(calls) == 2                           # once for both
+    assert np.array_equal(rgba, alone) and len(layer.strokes) == 1
+    other = LayerSpec(kind="contour", size=2.0, threshold=0.5)   # another definition: its own
+    line_layers.render_layer(other, inp)
+    assert len(calls) == 3

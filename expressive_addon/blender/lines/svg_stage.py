@@ -17,8 +17,11 @@ transparent (the render is not embedded). Files that exist are kept unless
 ``overwrite``: a kept file is reported, not replaced. Used by the Render
 Lines operator, the ``render`` and ``lines`` commands (``--svg``); no bpy.
 
-Cost: tracing recomputes the layer's profiles (the raster stage does not
-hand them over), about the time of drawing the layer again.
+Cost: the callers that draw the raster layers first (Render Lines, the
+``render`` and ``lines`` commands) set ``FrameInputs.keep_profiles``, so
+the tracing reads the profiles the raster layer was drawn from instead of
+computing them again; the tracing itself is 0.02-0.15 s per layer at
+1920x1080 (``benchmarks/vector.py``).
 """
 
 import os
