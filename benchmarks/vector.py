@@ -7,7 +7,10 @@ On the scan demo and the relief demo (``demo_blend/build_demos.py``) at
 - the raster layer's connected components (alpha > 0.5, 8-connected), and
   the ratio paths / components, also counting only the paths at least the
   layer's min_length long (the length the raster's own hysteresis keeps a
-  line for; shorter paths are blots and stubs on a longer line's component);
+  line for; shorter paths are blots and stubs on a longer line's component),
+  and against a lower bound on the paths any tracing needs
+  (core.trace.raster_min_paths: per component max(1, ceil(ends / 2)) of its
+  skeleton, so a T or a crossing counts 2);
 - tracing time (from the layer's profiles: the tracer's own cost), beside
   the time of the profiles and of the raster layer in the same run;
 - the IoU between the SVG rasterised by headless Chromium and the raster
@@ -64,9 +67,9 @@ def main(argv=None):
     chromium = find_chromium()
     print("vector lines benchmark: %dx%d, Cycles %d samples; Chromium: %s"
           % (W, H, args.samples, chromium or "not found (no IoU)"))
-    print("%-7s %-9s %6s %8s %9s %6s %8s %8s %8s %6s %7s %7s" % (
-        "scene", "layer", "paths", "vertices", "mean len", "comps", "trace s", "prof s",
-        "raster s", "IoU", "p/comp", "long/c"))
+    print("%-7s %-9s %6s %8s %9s %6s %6s %8s %8s %8s %6s %7s %7s %7s" % (
+        "scene", "layer", "paths", "vertices", "mean len", "comps", "bound", "trace s", "prof s",
+        "raster s", "IoU", "p/comp", "long/c", "p/bnd"))
     tmp = tempfile.mkdtemp(prefix="vector_bench_")
     for name in args.scenes.split(","):
         scene = scene_of(name)
@@ -100,9 +103,10 @@ def main(argv=None):
                 img = rasterise(path, W, H, reader=read_png_oiio)
                 score = iou((1 - img.mean(axis=2)) > 0.5, rgba[..., 3] > 0.5)
             long_ = sum(s.length >= spec.min_length for s in layer.strokes)
-            print("%-7s %-9s %6d %8d %9.1f %6d %8.3f %8.3f %8.3f %6.3f %7.2f %7.2f%s"
-                  % (name, spec.name, n, verts, mean_len, comps, t_trace, t_prof, t_raster,
-                     score, n / max(comps, 1), long_ / max(comps, 1),
+            bound, _ = trace.raster_min_paths(rgba[..., 3])
+            print("%-7s %-9s %6d %8d %9.1f %6d %6d %8.3f %8.3f %8.3f %6.3f %7.2f %7.2f %7.2f%s"
+                  % (name, spec.name, n, verts, mean_len, comps, bound, t_trace, t_prof, t_raster,
+                     score, n / max(comps, 1), long_ / max(comps, 1), n / max(bound, 1),
                      "" if spec.mode == "ink" else " (pencil)"))
     print("goals: trace <= 0.2 s per layer; paths <= 1.2 x components; IoU >= 0.85 on ink layers")
     return 0

@@ -65,7 +65,8 @@ import numpy as np
 from . import lines as _lines
 
 __all__ = ["Stroke", "LayerStrokes", "TraceSettings", "line_points", "trace_profiles",
-           "trace_layer", "brush_attributes", "raster_components", "DEFAULT_TOLERANCE"]
+           "trace_layer", "brush_attributes", "raster_components", "raster_min_paths",
+           "DEFAULT_TOLERANCE"]
 
 _F32 = np.float32
 
@@ -799,3 +800,67 @@ def raster_components(alpha, threshold=0.5):
     from .components import label
 
     return label(np.asarray(alpha) > threshold, connectivity=8)[1]
+
+
+def _thin(m):
+    """Zhang-Suen thinning of a bool image (8-connected skeleton, one pixel wide)."""
+    m = np.asarray(m, bool).copy()
+    while True:
+        changed = False
+        for step in (0, 1):
+            P = np.pad(m, 1)
+            nb = [P[:-2, 1:-1], P[:-2, 2:], P[1:-1, 2:], P[2:, 2:],        # p2 .. p9, clockwise
+                  P[2:, 1:-1], P[2:, :-2], P[1:-1, :-2], P[:-2, :-2]]      # from the top
+            B = sum(x.astype(np.uint8) for x in nb)
+            A = sum((~nb[k] & nb[(k + 1) % 8]).astype(np.uint8) for k in range(8))
+            p2, p4, p6, p8 = nb[0], nb[2], nb[4], nb[6]
+            if step == 0:
+                c = ~(p2 & p4 & p6) & ~(p4 & p6 & p8)
+            else:
+                c = ~(p2 & p4 & p8) & ~(p2 & p6 & p8)
+            rem = m & (B >= 2) & (B <= 6) & (A == 1) & c
+            if rem.any():
+                m &= ~rem
+                changed = True
+        if not changed:
+            return m
+
+
+def raster_min_paths(alpha, threshold=0.5, prune=3, per_component=False):
+    """A lower bound on the paths that can draw a raster layer: per
+    8-connected component of ``alpha > threshold``, ``max(1, ceil(E / 2))``
+    with E the end points of its skeleton (Zhang-Suen thinning, spurs up to
+    ``prune`` px removed first): every path has two ends, so a component
+    with a T (3 ends) needs 2 paths, a crossing (4 ends) 2, a loop 1.
+    Returns ``(bound, components)``, or with ``per_component`` the labels
+    (H, W) and the bound of each label (index 0 unused). For the figures of
+    ``benchmarks/vector.py``: paths / bound is a ratio a perfect tracing
+    could reach 1.0 on (a component made of loops needs more)."""
+    from .components import label
+
+    mask = np.asarray(alpha) > threshold
+    lab, n = label(mask, connectivity=8)
+    if n == 0:
+        return (lab, np.zeros(1, np.int64)) if per_component else (0, 0)
+    rows, cols = np.nonzero(mask)
+    r0, r1, c0, c1 = rows.min(), rows.max() + 1, cols.min(), cols.max() + 1
+    sk = _thin(mask[r0:r1, c0:c1])
+
+    def ends_of(s):
+        # an end: one neighbour, or two that touch each other (a staircase's end)
+        P = np.pad(s, 1)
+        nb = [P[:-2, 1:-1], P[:-2, 2:], P[1:-1, 2:], P[2:, 2:],
+              P[2:, 1:-1], P[2:, :-2], P[1:-1, :-2], P[:-2, :-2]]
+        B = sum(x.astype(np.uint8) for x in nb)
+        A = sum((~nb[k] & nb[(k + 1) % 8]).astype(np.uint8) for k in range(8))
+        return s & ((B <= 1) | ((B == 2) & (A == 1)))
+
+    for _ in range(int(prune)):
+        sk &= ~ends_of(sk)
+    ends = ends_of(sk)
+    e = np.bincount(lab[r0:r1, c0:c1][ends], minlength=n + 1)
+    bound = np.maximum(1, (e + 1) // 2)
+    bound[0] = 0
+    if per_component:
+        return lab, bound
+    return int(bound.sum()), int(n)

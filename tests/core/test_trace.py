@@ -496,3 +496,34 @@ def test_kept_profiles_are_computed_once_for_the_raster_and_the_tracing(monkeypa
     other = LayerSpec(kind="contour", size=2.0, threshold=0.5)   # another definition: its own
     line_layers.render_layer(other, inp)
     assert len(calls) == 3
+
+
+def test_raster_min_paths_counts_what_a_tracing_needs():
+    """The benchmark's lower bound on paths: max(1, ceil(skeleton ends / 2))
+    per component, so a line, an L and a ring need 1, a T, a Y and a
+    crossing 2, two separate lines 2."""
+    n = 100
+    row, col = np.mgrid[0:n, 0:n] + 0.5
+
+    def draw(segs, w=1.6):
+        m = np.zeros((n, n), bool)
+        for (x0, y0), (x1, y1) in segs:
+            dx, dy = x1 - x0, y1 - y0
+            t = np.clip(((col - x0) * dx + (row - y0) * dy) / (dx * dx + dy * dy), 0, 1)
+            m |= np.hypot(col - x0 - t * dx, row - y0 - t * dy) <= w
+        return m.astype(np.float32)
+
+    cases = {
+        "line": ([((10, 10), (90, 60))], 1, 1),
+        "L": ([((10, 20), (90, 20)), ((90, 20), (90, 90))], 1, 1),
+        "T": ([((10, 20), (90, 20)), ((50, 20), (50, 90))], 2, 1),
+        "Y": ([((10, 50), (50, 50)), ((50, 50), (90, 20)), ((50, 50), (90, 80))], 2, 1),
+        "X": ([((10, 10), (90, 90)), ((10, 90), (90, 10))], 2, 1),
+        "two": ([((10, 10), (90, 10)), ((10, 50), (90, 50))], 2, 2),
+    }
+    for name, (segs, bound, comps) in cases.items():
+        for w in (1.0, 2.2):
+            assert trace.raster_min_paths(draw(segs, w)) == (bound, comps), (name, w)
+    ring = (np.abs(np.hypot(row - 50, col - 50) - 30) <= 1.5).astype(np.float32)
+    assert trace.raster_min_paths(ring) == (1, 1)
+    assert trace.raster_min_paths(np.zeros((8, 8), np.float32)) == (0, 0)
