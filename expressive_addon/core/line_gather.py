@@ -21,15 +21,22 @@ per-pixel ink drew as a thin second line along the contour.
 **Strong somewhere near** (the gather form of hysteresis's *Strong*).
 From each pixel, the line is followed straight along its tangent T (the
 profile direction turned by 90 degrees), by pointer doubling: with
-``X_0 = on * height``,
+``X_0 = centre * height``, where a *centre* pixel is on the line and closer
+than half a pixel to its skeleton (the pixels hysteresis counts for a
+line's length),
 
     X_{k+1}(p) = max(X_k(p), X_k(p + round(2^k T)), X_k(p - round(2^k T)))
 
 (each read at a pixel: the displacement is rounded, ``floor(d + 0.5)`` per
 axis, x right and y up), so after K levels X is the strongest height of the
-on pixels within ``2^(K+1) - 1`` px along the tangent. A pixel is kept when
-it is confirmed and ``X >= strong``, with its own X if it is on the line,
-else that of the pixel nearest to its skeleton point. K levels cost 2K
+centre pixels within ``2^(K+1) - 1`` px along the tangent. A pixel is kept
+when it is confirmed, ``X >= strong`` and ``X > 0``, with its own X if it is
+on the line, else that of the pixel nearest to its skeleton point. A true
+line always passes within half a pixel of some pixel centre (within 0.35 px
+at 45 degrees); a piece of maxima that each lie 0.5-1 px off, alternating
+sides, has no centre and is dropped, as hysteresis drops it (length 0):
+on a faceted sphere these pieces drew a second ring 3 px inside the
+contour at 45 degrees. K levels cost 2K
 reads; K covers the layer's *Minimum Length* (at least 2 levels, 7 px).
 
 Not built: the *Minimum Length* test itself. Counting a line's length along
@@ -54,10 +61,11 @@ first of +x, -x, +y, -y). After P passes every pixel within P px (4-
 neighbour steps) of a seed knows its nearest skeleton point, and its ink is
 ``band_coverage(|r|, 2 radius)``: the union of round brushes on the
 skeleton points, through the same 2 px tent filter as the Python stage's
-ink, with round line ends. ``P = ceil(radius)`` passes reach the edge of
-a brush of that radius from the pixels next to the line (one pass fewer
-left 19 fragments of 42 on the scan demo's creases unjoined, where their
-profiles did not reach). A seed is
+ink, with round line ends. ``P = ceil(sqrt(2) (radius + 0.5))`` passes
+reach the anti-aliased edge of a brush of that radius from the pixels next
+to the line, across diagonal lines too (on the scan demo's 4 px contour at
+960x720, 2 passes left the edge cut: an anti-aliasing share of 0.54,
+against 0.85 with 4). A seed is
 ``(rx, ry, height)``; ``height > 0`` marks a seed (a kept profile is
 higher than the threshold, which is at least 0), and the radius is the
 layer's, one number, as in the compositor.
@@ -72,7 +80,7 @@ import numpy as np
 from .brushes import FILTER_WIDTH, band_coverage
 from .lines import Profiles
 
-__all__ = ["BAND", "MAX_LEVELS", "MAX_PASSES", "support_levels", "strength_levels",
+__all__ = ["BAND", "CENTRE", "MAX_LEVELS", "MAX_PASSES", "support_levels", "strength_levels",
            "spread_passes", "on_line", "support", "kept", "seeds", "spread", "ink"]
 
 _F32 = np.float32
@@ -81,8 +89,8 @@ _F32 = np.float32
 BAND = 1.0
 #: At most this many doubling levels (a reach of 63 px).
 MAX_LEVELS = 5
-#: At most this many spreading passes (brushes up to 8 px wide reach their edge).
-MAX_PASSES = 4
+#: At most this many spreading passes (brushes up to about 7 px wide reach their edge).
+MAX_PASSES = 6
 #: The score of "no seed".
 _NONE = _F32(-1e9)
 
@@ -99,12 +107,14 @@ def support_levels(min_length):
 
 
 def spread_passes(size):
-    """Spreading passes for a brush ``size`` px wide: ``ceil(size / 2)``, at
-    most :data:`MAX_PASSES`."""
+    """Spreading passes for a brush ``size`` px wide: ``ceil(sqrt(2) (size /
+    2 + 0.5))``, at most :data:`MAX_PASSES`: 4-neighbour steps reach
+    ``1 / sqrt(2)`` px per pass across a diagonal line, and the brush's
+    anti-aliased edge ends half a pixel beyond the pixels next to the line."""
     s = float(size)
     if not (np.isfinite(s) and s > 0):
         raise ValueError(f"size must be finite and > 0; got {size!r}")
-    return max(1, min(MAX_PASSES, int(math.ceil(0.5 * s - 1e-9))))
+    return max(1, min(MAX_PASSES, int(math.ceil(math.sqrt(2.0) * (0.5 * s + 0.5) - 1e-9))))
 
 
 def _planes(profiles):
@@ -136,14 +146,20 @@ def _read(plane, rows, cols, dx, dy):
     return plane[r, c]
 
 
+#: A pixel on its line is a *centre* when its skeleton point is closer than this (px).
+CENTRE = 0.5
+
+
 def support(profiles: Profiles, on, levels):
-    """X (H, W) float32: the strongest on-line height within reach along the
-    tangent after ``levels`` doubling levels (module doc)."""
+    """X (H, W) float32: the strongest height of the centre pixels (``on``
+    and ``|offset| < CENTRE``) within reach along the tangent after
+    ``levels`` doubling levels (module doc)."""
     H, W = on.shape
-    _off, dx, dy = _planes(profiles)
+    off, dx, dy = _planes(profiles)
     tx, ty = -dy, dx                                  # the tangent (x right, y up)
     rows, cols = np.mgrid[0:H, 0:W]
-    X = np.where(on, np.asarray(profiles.height, _F32), 0).astype(_F32)
+    centre = on & (np.abs(off) < _F32(CENTRE))
+    X = np.where(centre, np.asarray(profiles.height, _F32), 0).astype(_F32)
     for k in range(int(levels)):
         t = _F32(2 ** k)
         ux, uy = _round(t * tx), _round(t * ty)
@@ -160,7 +176,7 @@ def strength_levels(min_length):
 def kept(profiles: Profiles, threshold=0.0, strong=0.0, *, levels=2, band=BAND,
          min_curvature=1e-4):
     """Bool (H, W): the pixels whose line the compositor keeps (module doc):
-    confirmed, and ``X >= strong`` after ``levels`` doubling levels."""
+    confirmed, and ``X >= strong``, ``X > 0`` after ``levels`` doubling levels."""
     ok, on = on_line(profiles, threshold, band=band, min_curvature=min_curvature)
     X = support(profiles, on, levels)
     off, dx, dy = _planes(profiles)
@@ -169,7 +185,7 @@ def kept(profiles: Profiles, threshold=0.0, strong=0.0, *, levels=2, band=BAND,
     ux, uy = _round(off * dx), _round(off * dy)       # to the skeleton's pixel
     X_s = np.where(on, X, _read(X, rows, cols, ux, uy))   # a pixel on the line judges itself
     on_s = _read(on.astype(_F32), rows, cols, ux, uy) > 0.5
-    return ok & (on | on_s) & ~(X_s < _F32(strong))
+    return ok & (on | on_s) & ~(X_s < _F32(strong)) & (X_s > 0)
 
 
 def seeds(profiles: Profiles, keep):

@@ -10,6 +10,9 @@ Freestyle's line pass of the same frame (``benchmarks/line_quality.py``):
   whose alpha is strictly between 0.1 and 0.9 (edge pixels defined there);
 * :func:`silhouette_coverage` -- the share of the object's outline pixels
   (from the depth pass) within 2 pixels of a line pixel;
+* :func:`double_lines` -- doubled silhouettes: the share of the outline
+  pixels whose cross-section along the depth gradient, within 4 px, crosses
+  into ink (alpha > 0.5) more than once;
 * :func:`flicker` -- temporal flicker: the residual between frame t's line
   image warped onto frame t+1 by frame t+1's Vector pass and frame t+1's own
   line image (:func:`warp_previous`, :func:`residual`), averaged over the pairs.
@@ -42,7 +45,7 @@ __all__ = ["LINE_THRESHOLD", "FRAGMENT_PIXELS", "AA_LOW", "AA_HIGH", "OUTLINE_ST
            "COVERAGE_RADIUS", "Fragments", "line_mask", "fragments", "fragments_per_100k",
            "edge_pixels", "aa_share", "outline", "dilate_disk", "silhouette_coverage",
            "bilinear", "backward_warp", "source_offsets", "warp_previous", "residual",
-           "flicker", "nearest_distance", "chamfer", "dilate", "moving_region"]
+           "flicker", "nearest_distance", "chamfer", "dilate", "moving_region", "double_lines"]
 
 _F32 = np.float32
 
@@ -237,6 +240,35 @@ def silhouette_coverage(alpha, depth, radius=COVERAGE_RADIUS, step=OUTLINE_STEP,
         raise ValueError(f"alpha {a.shape} and depth {ol.shape} differ in size")
     near = dilate_disk(a > threshold, radius)
     return float(np.count_nonzero(near & ol) / n)
+
+
+def double_lines(alpha, depth, reach=4.0, step=0.5, threshold=LINE_THRESHOLD):
+    """Share of the :func:`outline` pixels whose cross-section has two
+    separate lines: ``alpha`` read bilinearly every ``step`` px along the
+    depth gradient (Sobel of the depth, the background replaced by a plane
+    at twice the farthest depth plus 1, as the contour line type does), from
+    ``-reach`` to ``+reach`` px, goes above ``threshold`` more than once.
+    One line across each silhouette gives 0. NaN when the depth has no
+    outline."""
+    from .lines import _sobel_xy
+    a = _alpha(alpha)
+    d, valid = _valid_depth(depth)
+    if a.shape != d.shape:
+        raise ValueError(f"alpha {a.shape} and depth {d.shape} differ in size")
+    ol = outline(depth)
+    if not valid.any() or not ol.any():
+        return float("nan")
+    far = 2.0 * float(d[valid].max()) + 1.0
+    gx, gy = _sobel_xy(np.where(valid, d, far).astype(_F32))
+    n = np.hypot(gx, gy)
+    r, c = np.nonzero(ol & (n > 0))
+    if r.size == 0:
+        return float("nan")
+    ux, uy = gx[r, c] / n[r, c], gy[r, c] / n[r, c]
+    above = np.stack([bilinear(a, r - t * uy, c + t * ux) > threshold
+                      for t in np.arange(-reach, reach + 1e-6, step, dtype=_F32)], axis=1)
+    runs = above[:, 0].astype(int) + (above[:, 1:] & ~above[:, :-1]).sum(axis=1)
+    return float(np.count_nonzero(runs >= 2) / r.size)
 
 
 # ---------------------------------------------------------------------------

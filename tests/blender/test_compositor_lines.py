@@ -182,10 +182,12 @@ def test_pencil_and_airbrush_are_profile_gathered(mode):
                       params=groups.lines_params("ridge", 4, 0, "fixed", mode),
                       values={"Size": 3.0, "Height Scale": hs, "Softness": 1.2, "Sigma Scale": 0.15})
     kw = dict(height_scale=hs, pencil_sigma=1.2, sigma_scale=0.15)
-    ref = brushes.profile_gathered(p, mode, 3.0, **kw) * line_gather.kept(p, 0.0, 0.0)
+    keep = line_gather.kept(p, 0.0, 0.0, levels=line_gather.strength_levels(8.0))
+    ref = brushes.profile_gathered(p, mode, 3.0, **kw) * keep
     assert ref.max() > 0.5
     assert _mostly_within(np.abs(res["Layer.A"] - ref))
-    splat = brushes.render(p, mode, size=3.0, **kw)[..., 3]
+    import dataclasses
+    splat = brushes.render(dataclasses.replace(p, valid=p.valid & keep), mode, size=3.0, **kw)[..., 3]
     if mode == "pencil":
         on = (ref > 0.3) | (splat > 0.3)
         assert np.abs(ref - splat)[on].mean() < 0.2

@@ -769,10 +769,11 @@ def _sync(scene, tree, out, rl):
         node["expressive_layer"] = i
         params, values = layer_values(scene, layer)
         if node.node_tree is None or _params_of(node.node_tree) != params:
+            ratio = _build_size(scene)[1] / float(_height_100(scene))
             _use_group(tree, node, groups.ensure_lines_group(
                 params["kind"], params["samples"], params["steps"], params["colour"], params["mode"],
-                params["shape"], min_length=float(layer.min_length) * h / float(_height_100(scene)),
-                size=float(layer.size) * max(1.0, h / float(_height_100(scene)))))
+                params["shape"], min_length=float(layer.min_length) * ratio,
+                size=float(layer.size) * max(1.0, ratio)))
         node.label = "Expressive Lines: %s" % layer.name
         node.location = (out.location.x - 260 * (len(layers) - i) - 40, out.location.y - 500)
         _set_inputs(node, values, layer_drivers(scene, layer, i), scene)

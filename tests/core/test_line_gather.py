@@ -1,0 +1,150 @@
+"""core.line_gather: the compositor's gather forms of hysteresis and brush
+stamping (issue 19), on analytic profiles and a noisy sphere."""
+
+import numpy as np
+import pytest
+
+from expressive_addon.core import brushes, line_gather as lg, line_metrics, lines
+
+_F32 = np.float32
+
+
+def _segment(H=40, W=64, row=20.3, c0=20, c1=40, height=1.0, reach=1.5):
+    """Profiles of a horizontal line along ``row`` from column c0 to c1: the
+    pixels within ``reach`` rows see its skeleton straight up or down."""
+    rows, cols = np.mgrid[0:H, 0:W].astype(_F32)
+    off = (rows - _F32(row)).astype(_F32)             # skeleton = p + off * (0, 1) (y up)
+    valid = (np.abs(off) <= reach) & (cols >= c0) & (cols <= c1)
+    direction = np.zeros((H, W, 2), _F32)
+    direction[..., 1] = 1.0
+    h = np.broadcast_to(np.asarray(height, _F32), (H, W)).astype(_F32)
+    return lines.Profiles(offset=np.where(valid, off, 0).astype(_F32),
+                          height=np.where(valid, h, 0).astype(_F32),
+                          curvature=np.where(valid, -1.0, 0).astype(_F32),
+                          step=np.ones((H, W), _F32), direction=np.where(valid[..., None], direction, 0),
+                          valid=valid)
+
+
+def test_levels_and_passes():
+    assert lg.support_levels(0) == 0 and lg.support_levels(1) == 0
+    assert lg.support_levels(3) == 1 and lg.support_levels(7) == 2 and lg.support_levels(8) == 3
+    assert lg.support_levels(1000) == lg.MAX_LEVELS
+    assert lg.strength_levels(0) == 2
+    assert lg.spread_passes(0.5) == 2 and lg.spread_passes(2.0) == 3 and lg.spread_passes(4.0) == 4
+    assert lg.spread_passes(100.0) == lg.MAX_PASSES
+    with pytest.raises(ValueError):
+        lg.support_levels(-1)
+    with pytest.raises(ValueError):
+        lg.spread_passes(0)
+
+
+def test_round_end_caps_match_a_disk():
+    """Past the segment's end the ink is the disk of the last skeleton point
+    (within 0.1), where the per-pixel ink (profile_ink) ends square."""
+    row, c1, size = 20.3, 40, 4.0
+    p = _segment(row=row, c1=c1)
+    alpha, _ = lg.ink(p, size, strong=0.5)
+    H, W = alpha.shape
+    rows, cols = np.mgrid[0:H, 0:W].astype(_F32)
+    disk = brushes.band_coverage(np.hypot(rows - row, cols - c1), size)
+    cap = (cols > c1) & (disk > 0.02)
+    assert cap.sum() > 8
+    assert np.abs(alpha - disk)[cap].max() < 0.1
+    # along the line, the band of width `size`
+    mid = (cols >= 25) & (cols <= 35)
+    band = brushes.band_coverage(np.abs(rows - row), size)
+    assert np.abs(alpha - band)[mid].max() < 1e-5
+    # today's per-pixel ink has no cap
+    square = brushes.profile_ink(p, size)
+    assert np.abs(square - disk)[cap].max() > 0.3
+
+
+def test_maxima_that_no_pixel_sits_on_are_not_drawn():
+    """Noise: every pixel's skeleton is 1.2-2.5 px away and the pixels there
+    are not on a line either; the per-pixel ink draws them, the gather does not."""
+    rng = np.random.default_rng(3)
+    H, W = 48, 48
+    ang = rng.uniform(0, 2 * np.pi, (H, W)).astype(_F32)
+    d = np.stack([np.cos(ang), np.sin(ang)], 2).astype(_F32)
+    off = (rng.uniform(1.2, 2.5, (H, W)) * rng.choice([-1, 1], (H, W))).astype(_F32)
+    p = lines.Profiles(offset=off, height=np.full((H, W), 0.5, _F32),
+                       curvature=np.full((H, W), -1.0, _F32), step=np.ones((H, W), _F32),
+                       direction=d, valid=np.ones((H, W), bool))
+    assert (brushes.profile_ink(p, 3.0) > 0.5).sum() > 100
+    alpha, _ = lg.ink(p, 3.0)
+    assert alpha.max() == 0.0
+
+
+def test_strong_is_looked_for_along_the_line():
+    """A line whose height rises from 0.2 to 1 along x is kept within the
+    search's reach of where it passes Strong; a weak line 4 px beside a
+    strong one does not borrow its strength."""
+    H, W = 48, 80
+    cols = np.arange(W, dtype=_F32)
+    ramp = np.clip(0.2 + 0.8 * (cols - 10) / 50.0, 0.2, 1.0)       # passes 0.9 at column 53.75
+    p = _segment(H, W, row=20.0, c0=10, c1=60, height=ramp[None, :])
+    keep = lg.kept(p, 0.1, 0.9, levels=3)                           # reach 7 px each side
+    on_row = keep[20]
+    assert on_row[47:61].all() and not on_row[10:46].any()
+    # a weak line at row 30 beside the strong one at row 26: the weak one goes
+    strong = _segment(H, W, row=26.0, c0=10, c1=60, height=1.0)
+    weak = _segment(H, W, row=30.0, c0=10, c1=60, height=0.3)
+    near_weak = np.abs(np.arange(H)[:, None] - 30.0) < np.abs(np.arange(H)[:, None] - 26.0)
+    both = lines.Profiles(**{f: np.where(near_weak[..., None] if f == "direction" else near_weak,
+                                         getattr(weak, f), getattr(strong, f))
+                             for f in ("offset", "height", "curvature", "step", "direction", "valid")})
+    keep = lg.kept(both, 0.1, 0.9, levels=3)
+    assert keep[26, 12:59].all() and not keep[29:32].any()
+
+
+def _noisy_sphere(H=96, W=128, radius=34.0, noise=0.05, seed=5):
+    """View-axis depth of a sphere in front of the sky, with scan-like bumps
+    (smooth random depth noise) on it."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+    X, Y = (xx + 0.5 - W / 2) / radius, (yy + 0.5 - H / 2) / radius
+    r2 = X * X + Y * Y
+    hit = r2 < 1
+    bumps = rng.normal(size=(H // 4 + 2, W // 4 + 2))
+    from numpy import kron
+    bumps = kron(bumps, np.ones((4, 4)))[:H, :W]
+    k = np.array([1, 4, 6, 4, 1], float) / 16
+    for _ in range(2):
+        bumps = np.apply_along_axis(lambda v: np.convolve(v, k, mode="same"), 0, bumps)
+        bumps = np.apply_along_axis(lambda v: np.convolve(v, k, mode="same"), 1, bumps)
+    z = np.sqrt(np.clip(1 - r2, 0, 1))
+    depth = np.where(hit, 1000.0 - radius * z + noise * radius * bumps, np.inf)
+    return depth.astype(_F32)
+
+
+def _contour_profiles(depth):
+    from expressive_addon.core import line_layers
+    h, th = lines.features("contour", depth=depth)
+    h = h / _F32(line_layers.contour_depth_scale(depth))
+    g = lines.singularity(th, depth=depth)
+    return lines.extract_profiles(h, th, g, samples=4)
+
+
+def test_noisy_sphere_contour_is_one_clean_line():
+    depth = _noisy_sphere()
+    p = _contour_profiles(depth)
+    thr, strong = 0.2 * 0.02, 0.5 * 0.02
+    alpha, _ = lg.ink(p, 4.0, threshold=thr, strong=strong, min_length=8.0)
+    assert line_metrics.silhouette_coverage(alpha, depth) > 0.95
+    assert line_metrics.fragments(alpha).count == 0
+    assert line_metrics.double_lines(alpha, depth) <= 0.02
+    # the per-pixel ink the compositor drew before: doubled
+    old = brushes.profile_ink(p, 4.0, threshold=thr)
+    assert line_metrics.double_lines(old, depth) > 0.5 and line_metrics.fragments(old).count > 2
+
+
+def test_double_lines_measure():
+    H, W = 80, 80
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
+    r = np.hypot(yy + 0.5 - H / 2, xx + 0.5 - W / 2)
+    depth = np.where(r < 25, 10.0, np.inf)
+    one = brushes.band_coverage(np.abs(r - 25), 3.0)
+    two = np.maximum(one, brushes.band_coverage(np.abs(r - 21), 1.5))
+    assert line_metrics.double_lines(one, depth) == 0.0
+    assert line_metrics.double_lines(two, depth) > 0.9
+    assert np.isnan(line_metrics.double_lines(one, np.full((H, W), np.inf)))
