@@ -105,33 +105,33 @@ def plan(compositor_lines=None):
     items = [
         Item("relief_beauty.png", "shading", "Plain render",
              "Cycles, the scene's own materials: the reference for the styles beside it.",
-             "render", "relief", 12),
+             "render", "relief", 11),
         Item("relief_descriptor.png", "message", "Curvature descriptor",
              "Mean curvature seen from the camera: ridges of the letters blue, their "
-             "grooves orange, the tablet's edges black.", "python", "relief", 9),
+             "grooves orange, the tablet's edges black.", "python", "relief", 8),
         Item("relief_descriptor_importance.png", "message", "Descriptor with a focus distance",
              "Full detail at the nearest edge of the tablet, only the broad shape further "
              "away: detail follows what matters.", "python", "relief", 1),
         Item("relief_descriptor_far.png", "message", "Descriptor, camera twice as far",
              "Same colour scale: the automatic level of detail drops the stone's grain and "
-             "keeps the letters.", "python", "relief", 10),
+             "keeps the letters.", "python", "relief", 1),
         Item("relief_style_radiance_scaling_cycles.png", "shading", "Radiance Scaling",
              "Light is scaled by curvature: convex edges catch more, grooves less, so every "
-             "engraved stroke gets a crisp rim.", "material", "relief_styles", 14),
+             "engraved stroke gets a crisp rim.", "material", "relief_styles", 11),
         Item("relief_style_pencil_cycles.png", "shading", "Pencil",
              "A relief map in pencil tones: dark where the surface turns away, paper where it "
-             "faces the viewer.", "material", "relief_styles", 14),
+             "faces the viewer.", "material", "relief_styles", 8, optional=True),
         Item("relief_deferred_radiance_scaling_cycles.png", "shading",
              "Radiance Scaling, deferred",
              "The same style applied after the render, on its light passes, by Blender's own "
-             "compositor: no material is touched.", "compositor", "relief_deferred", 40),
+             "compositor: no material is touched.", "compositor", "relief_deferred", 20),
         Item("scan_beauty.png", "lines", "Plain render",
              "Blender's own render of the rock, Cycles: the frame every picture beside it "
-             "starts from.", "render", "scan_freestyle", 16),
+             "starts from.", "render", "scan_freestyle", 15),
         Item("scan_freestyle.png", "lines", "Freestyle",
              "Blender's built-in lines, default line set, on the same render: the outline, "
              "doubled and broken where bumps graze it, and nothing inside.", "freestyle",
-             "scan_freestyle", 22),
+             "scan_freestyle", 35),
     ]
     for name, why in SCAN_PRESETS:
         slug = render_gallery.preset_slug(name)
@@ -140,17 +140,17 @@ def plan(compositor_lines=None):
             items.append(Item("scan_compositor_%s.png" % slug, "lines", name,
                               "Preset %s, set up for Expressive Compositing and rendered by "
                               "Blender itself (F12, blender -b): %s" % (name, why),
-                              "compositor", "scan_compositor", 17))
+                              "compositor", "scan_compositor", 28))
         else:
             items.append(Item("scan_python_%s.png" % slug, "lines", name,
                               "Preset %s through the Python stage (render --preset; Blender "
                               "4.5's compositor draws no lines): %s" % (name, why),
-                              "python", "scan_python", 25))
+                              "python", "scan_python", 22))
     if compositor_lines:
         items.append(Item("scan_python_comic_ink.png", "lines", "Comic ink, Python stage",
                           "The same preset through the Python stage (render --preset, "
                           "materials and NumPy lines) instead of the compositor.",
-                          "python", "scan_python", 25, optional=True))
+                          "python", "scan_python", 22, optional=True))
     return items
 
 
@@ -403,10 +403,11 @@ class Progress:
             PATHS[item.path], name))
 
 
-    def left(self):
-        """Seconds the items not done yet should take, at this run's speed so far."""
+    def left(self, skip=()):
+        """Seconds the items not done yet (less ``skip``) should take, at this run's
+        speed so far."""
         spent = sum(it.cost for it in self.done)
-        left = sum(it.cost for it in self.items if it not in self.done)
+        left = sum(it.cost for it in self.items if it not in self.done and it not in skip)
         return left * ((time.time() - self.t0) / spent) if spent else left
 
 
@@ -462,13 +463,19 @@ def main(argv=None):
     for key, producer in PRODUCERS.items():
         mine = [it for it in items if it.producer == key]
         extra = [it for it in mine if it.optional]
-        if extra and args.budget and time.time() - t0 + progress.left() > args.budget:
-            for it in extra:
-                items.remove(it)
-            mine = [it for it in mine if not it.optional]
+        dropped = []
+        # later optional pictures can still be left out: count only what must be made
+        later = [it for it in items if it.optional and it.producer != key
+                 and it not in progress.done]
+        while extra and args.budget and time.time() - t0 + progress.left(later) > args.budget:
+            it = extra.pop()
+            items.remove(it)
+            dropped.append(it.file)
+        if dropped:
+            mine = [it for it in mine if it.file not in dropped]
             skipped = ("left out %s: this run would pass %d s with %s (the machine is slower "
-                       "than usual now)" % (", ".join(it.file for it in extra), args.budget,
-                                            "them" if len(extra) > 1 else "it"))
+                       "than usual now)" % (", ".join(dropped), args.budget,
+                                            "them" if len(dropped) > 1 else "it"))
             log(skipped)
             note = (note + " " if note else "") + skipped[0].upper() + skipped[1:] + "."
         if mine:

@@ -8,6 +8,7 @@ in headless Chromium, where every image must load.
 
 import html.parser
 import os
+import time
 
 import pytest
 
@@ -127,3 +128,28 @@ def test_default_demo_renders_and_its_page_shows_every_image(tmp_path):
         elif r["range"] < sheet.MIN_RANGE:
             problems.append("%s is blank (RGB spread %d)" % (r["src"], r["range"]))
     assert not problems, "\n".join(problems)
+
+
+def test_optional_pictures_are_left_out_past_the_budget(tmp_path, monkeypatch):
+    """With a budget already spent, the optional pictures are left out, the run says
+    so on the page, and every picture that must be made still is (no rendering:
+    the producers are stand-ins)."""
+    made = []
+
+    def fake(items, ctx, done):
+        for it in items:
+            time.sleep(0.01)          # past the budget of 1 ms before any optional one
+            path = os.path.join(ctx.out, it.file)
+            open(path, "wb").close()
+            made.append(it.file)
+            done(path)
+    monkeypatch.setattr(showcase, "PRODUCERS", {k: fake for k in showcase.PRODUCERS})
+    monkeypatch.setattr(showcase.build_demos, "main", lambda argv: None)
+    written = showcase.main(["--out", str(tmp_path), "--budget", "0.001", "--quiet"])
+    items = showcase.plan()
+    must = sorted(it.file for it in items if not it.optional)
+    assert sorted(made) == must and any(it.optional for it in items)
+    assert sorted(os.path.basename(f) for f in written) == sorted(must + ["index.html"])
+    srcs, _hrefs, _ = _page_links(str(tmp_path / "index.html"))
+    assert sorted(srcs) == must
+    assert "Left out" in (tmp_path / "index.html").read_text()
