@@ -3,6 +3,7 @@
 import bpy
 
 from ..blender.compositor import groups, live, setup
+from ..blender.shading import materials
 from .panels import _RenderPanel
 
 
@@ -28,6 +29,11 @@ class EXPRESSIVE_OT_setup_compositing(bpy.types.Operator):
             return {'CANCELLED'}
         for w in res["warnings"]:
             self.report({'WARNING'}, w)
+        for obj, style in res.get("moved", ()):
+            self.report({'INFO'}, "Object %r: its %s material is now the scene's deferred %s "
+                                  "(its original materials are back), so Blender's own frames "
+                                  "show it" % (obj, materials.style_label(style),
+                                               setup.deferred_label(scene.expressive.deferred_style)))
         self.report({'INFO'}, "Expressive compositing: descriptor and %d line node(s) in %s%s" % (
             len(res["lines"]), "a new compositor tree" if res["created"] else "your compositor tree",
             "; viewport compositor on in %d view(s)" % res["views"] if res["views"] else ""))

@@ -116,12 +116,12 @@ def test_profiles_and_ink_match_numpy(kind, iterations, device):
     assert dc.max() < 1e-2 and np.percentile(dc, 99) < 1e-3
 
 
-@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
 def _mostly_within(err, tol=1e-2, share=0.005):
     e = err[B]
     return e.max() <= 1.0 and (e > tol).mean() <= share
 
 
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
 def test_ink_layer_is_gathered_ink_and_lays_over_the_image():
     n, depth, img = _scene_maps()
     desc, p = _reference("contour", n, depth, img, 0, 4)

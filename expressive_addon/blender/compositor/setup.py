@@ -191,6 +191,10 @@ def check(scene, passes=True):
                                    "render machine without that file renders with no importance. "
                                    "Pack it (File > External Data > Pack Resources)"
                         % (img.name, img.filepath)))
+    if is_set_up(scene):
+        from ..pipeline import presets     # it imports this module
+        for obj, label, why in presets.left_styles(scene):
+            out.append(('WARNING', "Object %r keeps its %s material: %s" % (obj, label, why)))
     out.extend(tree_problems(scene, tree))
     return out
 
@@ -588,7 +592,9 @@ def _linked(scene, tree):
 def setup(scene):
     """Set the scene up (see the module docstring). Returns a dict: ``tree``,
     ``descriptor`` (node), ``lines`` (nodes), ``created`` (whether the tree is
-    new), ``views`` (3D views whose viewport compositor was turned on) and
+    new), ``views`` (3D views whose viewport compositor was turned on),
+    ``moved`` (``[(object name, style)]``: screen-space material styles moved
+    to the scene's deferred style, ``presets.adopt_styles``) and
     ``warnings``. Raises :class:`SetupError` on a scene that cannot work, before
     anything is changed."""
     errors = [m for level, m in check(scene, passes=False) if level == 'ERROR']
@@ -617,7 +623,10 @@ def setup(scene):
                          % (rl.name, vl.name, why))
     _enable_pass(scene, vl, "use_pass_normal")
     _enable_pass(scene, vl, "use_pass_z")
+    from ..pipeline import presets     # it imports this module
+    moved = presets.adopt_styles(scene)
     result = _sync(scene, tree, out, rl)
+    result["moved"] = moved
     tree[OWNER_KEY] = scene
     scene[SCENE_KEY] = 1            # set up only once the nodes are all in
     tree[SIGNATURE_KEY] = signature(scene)

@@ -53,6 +53,97 @@ def uses_deferred(scene, preset, form='AUTO'):
         return False
     return form == 'DEFERRED' or compositing.is_set_up(scene)
 
+def adopt_styles(scene):
+    """Move the screen-space material styles of ``scene``'s meshes (a preset
+    applied before Set Up Expressive Compositing, or Add Expressive Material)
+    to the scene's deferred style, so that the frame Blender writes shows the
+    same look whichever order the user took (issue 19).
+
+    A style with a deferred form on this Blender becomes the scene's Deferred
+    Style (with its settings, and the material's own values of the inputs both
+    forms have where they differ from the style group's defaults, as
+    :func:`apply` sets a preset's ``style_inputs``) when the scene has none yet, or when it is already that style;
+    the object's original materials are then put back (as Restore Original
+    Materials does). A second, different style, and styles without a deferred
+    form (Light Warping, the Phong and lit-sphere radiance scaling), are left
+    as they are; :func:`left_styles` says why. Returns ``[(object name, style
+    id)]`` moved."""
+    st = scene.expressive
+    chosen = None if st.deferred_style == 'NONE' else st.deferred_style
+    chosen_style = None
+    moved, restore = [], []
+    for obj, mat, style, node in materials.screen_space_styles(scene):
+        form = deferred_form(style)
+        if form is None:
+            continue
+        key, settings = form
+        if chosen is None:
+            chosen, chosen_style = key, style
+            st.deferred_style = key
+            for prop, value in settings.items():
+                setattr(st, prop, value)
+            for prop in compositing.DEFERRED_SETTINGS.get(key, ()):
+                name = compositing.DEFERRED_INPUTS[prop]
+                sock = node.inputs.get(name) if node else None
+                if sock is None or sock.is_linked or prop in settings:
+                    continue
+                value = sock.default_value
+                if _is_group_default(node, name, value):
+                    continue            # as apply() does: only the values a preset or user set
+                current = getattr(st, prop)
+                if hasattr(current, "__len__"):
+                    setattr(st, prop, tuple(value)[:len(current)])
+                else:
+                    setattr(st, prop, type(current)(value))
+        elif key != chosen or (chosen_style is not None and style != chosen_style):
+            continue
+        moved.append((obj.name, style))
+        if obj not in restore:
+            restore.append(obj)
+    for obj in restore:
+        materials.restore(obj)
+    return moved
+
+
+def _is_group_default(node, name, value):
+    item = next((i for i in node.node_tree.interface.items_tree
+                 if getattr(i, "item_type", None) == 'SOCKET' and i.in_out == 'INPUT'
+                 and i.name == name), None)
+    if item is None or not hasattr(item, "default_value"):
+        return False
+    a = tuple(value) if hasattr(value, "__len__") else (value,)
+    b = tuple(item.default_value) if hasattr(item.default_value, "__len__") else (item.default_value,)
+    return len(a) == len(b) and all(abs(float(x) - float(y)) < 1e-6 for x, y in zip(a, b))
+
+
+def left_styles(scene):
+    """``[(object name, style label, why)]``: the screen-space material styles
+    that Blender's own render shows without their descriptor (see
+    :func:`adopt_styles`), each with a sentence on what the written frame
+    shows and how to get the full look."""
+    st = scene.expressive
+    out = []
+    for obj, _mat, style, _node in materials.screen_space_styles(scene):
+        label = materials.style_label(style)
+        form = deferred_form(style)
+        if form is None:
+            why = ("it has no compositor form on this Blender, so the frame Blender writes "
+                   "(F12, blender -b, a farm) shows it with flat or missing curvature (dark "
+                   "areas). For its full look render with the Python stage: Render Lines "
+                   "(Expressive > Lines) or 'python -m expressive_addon render FILE'; or choose a "
+                   "style that has a deferred form (%s)"
+                   % ", ".join(sorted({materials.style_label(k) for k in DEFERRED_FORMS
+                                       if deferred_form(k) is not None})))
+        else:
+            why = ("the frame has one deferred style (%s), so its %s material reads descriptor "
+                   "images that Blender's own render does not fill (dark areas). Restore Original "
+                   "Materials on it to give it the scene's deferred style"
+                   % (compositing.deferred_label(st.deferred_style)
+                      if st.deferred_style != 'NONE' else "none", label))
+        out.append((obj.name, label, why))
+    return out
+
+
 SHIPPED_DIR = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))),
                            "presets")
 USER_SUBDIR = os.path.join("presets", "expressive_rendering")
@@ -133,6 +224,8 @@ def apply(scene, preset, objects=(), form='AUTO'):
                         sock = node.inputs.get(name)
                         if sock is not None and hasattr(sock, "default_value"):
                             sock.default_value = value
+    if not deferred and compositing.is_set_up(scene):
+        compositing.sync(scene)     # the new line layers reach the nodes now, not at the next redraw
     if st.enabled:     # the pipeline is on: run the stages the new look uses
         st.lines_on_render = any(l.enabled for l in st.line_layers)
         if made:

@@ -162,6 +162,42 @@ def refresh_notes(missing):
             annotate_missing(mat, missing)
 
 
+def style_node(mat):
+    """The style's group node in a styled material (None if it is not there)."""
+    if mat is None or mat.node_tree is None:
+        return None
+    return next((n for n in mat.node_tree.nodes if n.bl_idname == 'ShaderNodeGroup'
+                 and n.name.startswith("Expressive ") and n.node_tree is not None), None)
+
+
+def screen_space_styles(scene):
+    """``[(object, material, style id, style node)]``: the styled materials on
+    ``scene``'s meshes that read the descriptor's screen-space images (their
+    Object Space input off), by object name then slot. Blender's own render
+    (F12, ``blender -b``) does not fill those images."""
+    out = []
+    for obj in sorted(scene.objects, key=lambda o: o.name):
+        if obj.type != 'MESH':
+            continue
+        for slot in obj.material_slots:
+            mat = slot.material
+            if mat is None or not mat.get(STYLE_KEY):
+                continue
+            node = style_node(mat)
+            sock = node.inputs.get("Object Space") if node is not None else None
+            if sock is not None and sock.default_value > 0.5:
+                continue
+            out.append((obj, mat, mat[STYLE_KEY], node))
+    return out
+
+
+def style_label(style_id):
+    try:
+        return style_by_id(style_id)[1]["label"]
+    except (KeyError, TypeError, ValueError):
+        return str(style_id)
+
+
 def apply_style(obj, style_id, object_space=False):
     """Give every material slot of ``obj`` a styled copy. Returns the new materials."""
     if obj.type != 'MESH':
