@@ -219,3 +219,29 @@ def test_interruptions_and_paper_follow_the_surface():
     ratio = broken[ink] / plain[ink]
     assert (ratio < 0.4).mean() > 0.1 and (ratio > 0.6).mean() > 0.1
     assert np.all(broken <= plain + 1e-6)
+
+
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
+def test_noisy_sphere_contour_is_one_clean_line_through_the_group():
+    """The scan-like failure of issue 19 through the group itself: a sphere with
+    bumpy depth against the sky, the default contour layer's values, gives one
+    line across the silhouette (double_lines <= 2 %), no fragment and the whole
+    outline; the per-pixel ink of the group before (brushes.profile_ink of the
+    same profiles) doubled 70 % of it."""
+    from noisy_scenes import contour_profiles, noisy_sphere
+    depth = noisy_sphere()
+    Hs, Ws = depth.shape
+    spec = line_layers.LayerSpec(kind="contour", size=4.0)
+    ref_h = spec.reference_height
+    thr, strong = spec.threshold * ref_h, max(spec.strong, spec.threshold) * ref_h
+    res = ce.evaluate(groups.LINES, {"Depth": np.where(np.isfinite(depth), depth, 1e10)}, ["Layer.A"],
+                      size=(Ws, Hs), params=groups.lines_params("contour", 4, 0, shape=(Hs, Ws),
+                                                                min_length=spec.min_length, size=4.0),
+                      values={"Size": 4.0, "Threshold": thr, "Strong": strong,
+                              "Reference Height": float(Hs)})
+    alpha = res["Layer.A"]
+    assert line_metrics.silhouette_coverage(alpha, depth) > 0.95
+    assert line_metrics.fragments(alpha).count == 0
+    assert line_metrics.double_lines(alpha, depth) <= 0.02
+    old = brushes.profile_ink(contour_profiles(depth), 4.0, threshold=thr)
+    assert line_metrics.double_lines(old, depth) > 0.5

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from expressive_addon.core import brushes, line_gather as lg, line_metrics, lines
+from noisy_scenes import contour_profiles as _contour_profiles, noisy_sphere as _noisy_sphere
 
 _F32 = np.float32
 
@@ -95,34 +96,6 @@ def test_strong_is_looked_for_along_the_line():
                              for f in ("offset", "height", "curvature", "step", "direction", "valid")})
     keep = lg.kept(both, 0.1, 0.9, levels=3)
     assert keep[26, 12:59].all() and not keep[29:32].any()
-
-
-def _noisy_sphere(H=96, W=128, radius=34.0, noise=0.05, seed=5):
-    """View-axis depth of a sphere in front of the sky, with scan-like bumps
-    (smooth random depth noise) on it."""
-    rng = np.random.default_rng(seed)
-    yy, xx = np.mgrid[0:H, 0:W].astype(np.float64)
-    X, Y = (xx + 0.5 - W / 2) / radius, (yy + 0.5 - H / 2) / radius
-    r2 = X * X + Y * Y
-    hit = r2 < 1
-    bumps = rng.normal(size=(H // 4 + 2, W // 4 + 2))
-    from numpy import kron
-    bumps = kron(bumps, np.ones((4, 4)))[:H, :W]
-    k = np.array([1, 4, 6, 4, 1], float) / 16
-    for _ in range(2):
-        bumps = np.apply_along_axis(lambda v: np.convolve(v, k, mode="same"), 0, bumps)
-        bumps = np.apply_along_axis(lambda v: np.convolve(v, k, mode="same"), 1, bumps)
-    z = np.sqrt(np.clip(1 - r2, 0, 1))
-    depth = np.where(hit, 1000.0 - radius * z + noise * radius * bumps, np.inf)
-    return depth.astype(_F32)
-
-
-def _contour_profiles(depth):
-    from expressive_addon.core import line_layers
-    h, th = lines.features("contour", depth=depth)
-    h = h / _F32(line_layers.contour_depth_scale(depth))
-    g = lines.singularity(th, depth=depth)
-    return lines.extract_profiles(h, th, g, samples=4)
 
 
 def test_noisy_sphere_contour_is_one_clean_line():
