@@ -14,7 +14,10 @@ On the scan demo and the relief demo (``demo_blend/build_demos.py``) at
 - tracing time (from the layer's profiles: the tracer's own cost), beside
   the time of the profiles and of the raster layer in the same run;
 - the IoU between the SVG rasterised by headless Chromium and the raster
-  layer (alpha > 0.5 both).
+  layer (alpha > 0.5 both), and ("IoU s1") the same with
+  ``TraceSettings(spread=1)``: each stroke's half-width grown by the RMS
+  scatter of its skeleton points across the smoothed line, as the raster
+  layer's brushes on every skeleton point widen the line it draws.
 
 Goals (issue 22): tracing <= 0.2 s per layer; paths <= 1.2 x components;
 IoU >= 0.85 on ink layers. Run from the repository root with a bpy Python:
@@ -67,9 +70,9 @@ def main(argv=None):
     chromium = find_chromium()
     print("vector lines benchmark: %dx%d, Cycles %d samples; Chromium: %s"
           % (W, H, args.samples, chromium or "not found (no IoU)"))
-    print("%-7s %-9s %6s %8s %9s %6s %6s %8s %8s %8s %6s %7s %7s %7s" % (
+    print("%-7s %-9s %6s %8s %9s %6s %6s %8s %8s %8s %6s %7s %7s %7s %6s" % (
         "scene", "layer", "paths", "vertices", "mean len", "comps", "bound", "trace s", "prof s",
-        "raster s", "IoU", "p/comp", "long/c", "p/bnd"))
+        "raster s", "IoU", "p/comp", "long/c", "p/bnd", "IoU s1"))
     tmp = tempfile.mkdtemp(prefix="vector_bench_")
     for name in args.scenes.split(","):
         scene = scene_of(name)
@@ -96,17 +99,21 @@ def main(argv=None):
             n = len(layer.strokes)
             verts = layer.vertex_count
             mean_len = np.mean([s.length for s in layer.strokes]) if n else 0.0
-            score = float("nan")
+            score = score_s = float("nan")
             if chromium:
-                path = os.path.join(tmp, "%s_%s.svg" % (name, spec.name))
-                svg.write(path, svg.document([layer], (W, H)), overwrite=True)
-                img = rasterise(path, W, H, reader=read_png_oiio)
-                score = iou((1 - img.mean(axis=2)) > 0.5, rgba[..., 3] > 0.5)
+                def svg_iou(lay):
+                    path = os.path.join(tmp, "%s_%s.svg" % (name, spec.name))
+                    svg.write(path, svg.document([lay], (W, H)), overwrite=True)
+                    img = rasterise(path, W, H, reader=read_png_oiio)
+                    return iou((1 - img.mean(axis=2)) > 0.5, rgba[..., 3] > 0.5)
+                score = svg_iou(layer)
+                score_s = svg_iou(trace.trace_layer(spec, inp, profiles=prof,
+                                                    settings=trace.TraceSettings(spread=1.0)))
             long_ = sum(s.length >= spec.min_length for s in layer.strokes)
             bound, _ = trace.raster_min_paths(rgba[..., 3])
-            print("%-7s %-9s %6d %8d %9.1f %6d %6d %8.3f %8.3f %8.3f %6.3f %7.2f %7.2f %7.2f%s"
+            print("%-7s %-9s %6d %8d %9.1f %6d %6d %8.3f %8.3f %8.3f %6.3f %7.2f %7.2f %7.2f %6.3f%s"
                   % (name, spec.name, n, verts, mean_len, comps, bound, t_trace, t_prof, t_raster,
-                     score, n / max(comps, 1), long_ / max(comps, 1), n / max(bound, 1),
+                     score, n / max(comps, 1), long_ / max(comps, 1), n / max(bound, 1), score_s,
                      "" if spec.mode == "ink" else " (pencil)"))
     print("goals: trace <= 0.2 s per layer; paths <= 1.2 x components; IoU >= 0.85 on ink layers")
     return 0

@@ -43,6 +43,11 @@ pure NumPy, with no bpy:
    once: a vertex is dropped when the polyline without it stays within
    ``tolerance`` (0.25 px) of every point, in position and in half-width;
    opacity and colour are kept within ``attribute_tolerance`` (0.05).
+   With ``spread`` > 0 (default 0) each stroke's half-width grows by
+   ``spread`` times the RMS distance of its skeleton points from the
+   smoothed line, across it (one value per stroke): the raster layer draws a brush on
+   every skeleton point, so their scatter makes the line it draws wider
+   than the brush (see ``docs/lines.md`` for what it does to the IoU).
 
 Coordinates of strokes are the frame's pixel coordinates as SVG reads them:
 x right, y down, the image's top-left corner at (0, 0), so the centre of
@@ -130,11 +135,13 @@ class TraceSettings:
     speck: float = 2.5                # a chain shorter than this near a longer one is dropped
     absorb: float = 1.5               # a chain along a longer one within this is dropped
     smooth: float = 2.0               # sigma (px) of the smoothing along the chain
+    spread: float = 0.0               # half-width += spread x RMS of the points about the line
     tolerance: float = DEFAULT_TOLERANCE
     attribute_tolerance: float = 0.05
 
     def validate(self):
-        for name in ("band", "max_across", "bridge", "near", "absorb", "speck", "smooth", "tolerance",
+        for name in ("band", "max_across", "bridge", "near", "absorb", "speck", "smooth", "spread",
+                     "tolerance",
                      "attribute_tolerance"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v >= 0):
@@ -760,6 +767,16 @@ def trace_profiles(profiles, *, width=1.0, opacity=1.0, color=(0.0, 0.0, 0.0), s
     ch = _bridge(ch, links, xy, tan, s, alive)
     pts = _smooth(xy, ch, s.smooth)
     at = attrs[ch.order]
+    if s.spread > 0 and len(pts):
+        # the raster draws a brush on every skeleton point: their spread about
+        # the smoothed line (RMS over the stroke, one value per stroke so that
+        # a constant width stays constant) widens the line it draws
+        dev = xy[ch.order].astype(np.float64) - pts
+        t = tan[ch.order].astype(np.float64)
+        across = dev[:, 0] * t[:, 1] - dev[:, 1] * t[:, 0]        # not along the line
+        var = np.add.reduceat(across * across, ch.starts) / ch.lens
+        at = at.copy()
+        at[:, 0] += s.spread * np.repeat(np.sqrt(var), ch.lens)
     atol = np.array([s.tolerance] + [s.attribute_tolerance] * 4)
     keep = _simplify(pts, at, ch, s.tolerance, atol)
     out = []

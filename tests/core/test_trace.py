@@ -527,3 +527,19 @@ def test_raster_min_paths_counts_what_a_tracing_needs():
     ring = (np.abs(np.hypot(row - 50, col - 50) - 30) <= 1.5).astype(np.float32)
     assert trace.raster_min_paths(ring) == (1, 1)
     assert trace.raster_min_paths(np.zeros((8, 8), np.float32)) == (0, 0)
+
+
+def test_spread_widens_each_stroke_by_its_points_scatter():
+    """TraceSettings.spread (default 0: the brush's width exactly): the
+    half-width grows by spread x the RMS distance of the stroke's skeleton
+    points from the smoothed line, one value per stroke."""
+    ang = 0.2
+    c, s = np.cos(ang), np.sin(ang)
+    p = segment_profiles(128, [((8.3, 30.6), (8.3 + 100 * c, 30.6 + 100 * s))])
+    jitter = np.random.default_rng(1).uniform(-0.3, 0.3, p.offset.shape).astype(np.float32)
+    p.offset = np.where(p.valid, p.offset + jitter, 0).astype(np.float32)
+    plain, = trace.trace_profiles(p, width=2.0)
+    assert np.all(plain.width == np.float32(2.0))
+    wide, = trace.trace_profiles(p, width=2.0, settings=trace.TraceSettings(spread=1.0))
+    assert np.ptp(wide.width) < 1e-5
+    assert 2.0 + 2 * 0.1 < wide.width[0] < 2.0 + 2 * 0.2      # the jitter: 0.17 px RMS
