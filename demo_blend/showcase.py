@@ -126,8 +126,8 @@ def plan(compositor_lines=None):
              "The same style applied after the render, on its light passes, by Blender's own "
              "compositor: no material is touched.", "compositor", "relief_deferred", 20),
         Item("scan_beauty.png", "lines", "Plain render",
-             "Blender's own render of the rock, Cycles: the frame every picture beside it "
-             "starts from.", "render", "scan_freestyle", 15),
+             "Blender's own render of the rock, Cycles without its denoiser: the frame "
+             "every picture beside it starts from.", "render", "scan_freestyle", 15),
         Item("scan_freestyle.png", "lines", "Freestyle",
              "Blender's built-in lines, default line set, on the same render: the outline, "
              "doubled and broken where bumps graze it, and nothing inside.", "freestyle",
@@ -173,8 +173,15 @@ def produce_relief(items, ctx, done):
                              resolution_percentage=ctx.pct(100))
     done(images.write_png(os.path.join(ctx.out, "relief_beauty.png"),
                           visualise.linear_to_srgb(p.beauty[..., :3])))
-    desc, files = render_gallery.descriptor_views("relief", p, scene, 1, ctx.out, ctx.pct(100),
-                                                  ctx.samples, "CYCLES")
+    # the camera pulled back is rendered for its normal and depth passes alone: a few
+    # samples and no denoiser (which only touches the beauty) are enough
+    denoise = scene.cycles.use_denoising
+    scene.cycles.use_denoising = False
+    try:
+        desc, files = render_gallery.descriptor_views("relief", p, scene, 1, ctx.out,
+                                                      ctx.pct(100), min(ctx.samples, 4), "CYCLES")
+    finally:
+        scene.cycles.use_denoising = denoise
     ctx.relief = (scene, desc)
     for f in files:
         done(f)
@@ -216,6 +223,9 @@ def _scan_scene(ctx):
     r.use_stamp = False
     scene.cycles.samples, scene.cycles.device = int(ctx.samples), 'CPU'
     scene.cycles.use_adaptive_sampling = False
+    # OpenImageDenoise would add about 10 s a frame on 2 cores; the rock is clean at 16
+    # samples without it (and the light passes the deferred styles read are never denoised)
+    scene.cycles.use_denoising = False
     scene.frame_set(1)
     return scene
 
