@@ -107,14 +107,14 @@ def plan(compositor_lines=None):
              "Cycles, the scene's own materials: the reference for the styles beside it.",
              "render", "relief", 11),
         Item("relief_descriptor.png", "message", "Curvature descriptor",
-             "Mean curvature seen from the camera: ridges of the letters blue, their "
-             "grooves orange, the tablet's edges black.", "python", "relief", 8),
+             "Mean curvature seen from the camera: the engraved grooves orange "
+             "(concave), their rims and the tablet's edges blue (convex), outlines black.", "python", "relief", 8),
         Item("relief_descriptor_importance.png", "message", "Descriptor with a focus distance",
-             "Full detail at the nearest edge of the tablet, only the broad shape further "
-             "away: detail follows what matters.", "python", "relief", 1),
+             "A focus distance at the tablet's near edge: full detail there, a coarser "
+             "scale towards the far edge (subtle on this shallow tablet).", "python", "relief", 1),
         Item("relief_descriptor_far.png", "message", "Descriptor, camera twice as far",
-             "Same colour scale: the automatic level of detail drops the stone's grain and "
-             "keeps the letters.", "python", "relief", 1),
+             "Same colour scale: the automatic level of detail keeps the letters and rings "
+             "as the tablet shrinks on screen.", "python", "relief", 1),
         Item("relief_style_radiance_scaling_cycles.png", "shading", "Radiance Scaling",
              "Light is scaled by curvature: convex edges catch more, grooves less, so every "
              "engraved stroke gets a crisp rim.", "material", "relief_styles", 11),
