@@ -18,38 +18,55 @@ on a scanned surface near a silhouette, the weak depth-gradient bumps give
 maxima that move by a pixel or more from one pixel to the next, which the
 per-pixel ink drew as a thin second line along the contour.
 
-**Strong somewhere near** (the gather form of hysteresis's *Strong*).
-From each pixel, the line is followed straight along its tangent T (the
-profile direction turned by 90 degrees), by pointer doubling: with
-``X_0 = centre * height``, where a *centre* pixel is on the line and closer
-than half a pixel to its skeleton (the pixels hysteresis counts for a
-line's length),
+**Following the line** (the gather form of hysteresis's *Strong* and
+*Minimum Length*). Each pixel on the line links to the next pixel along it
+on either side, and the links are composed by pointer jumping, so that
+after K levels every pixel on the line knows how many line pixels lie
+within ``2^K`` steps along the line on each side, and the strongest height
+among them:
 
-    X_{k+1}(p) = max(X_k(p), X_k(p + round(2^k T)), X_k(p - round(2^k T)))
+- **links** (level 0): from the pixel's skeleton point s (the line's
+  centre) one pixel along the tangent T (the profile direction turned by
+  90 degrees, x right and y up), the pixel nearest to ``s + T``, else to
+  ``s + T + N``, else to ``s + T - N`` (N the profile direction), the first
+  of them that is on the line (and is not the pixel itself). Stepping from
+  the skeleton, not from the pixel, keeps the chain on the line's centre;
+  the two side candidates keep it where T is not quite along the line (the
+  profile direction of a crease need not be its normal: straight taps
+  along T alone were measured to end a chain every 6 px on the scan demo's
+  creases, the side candidates every 26 px). Each side's link carries
+  ``(dx, dy, S, X)``: the step, 1 line pixel, and that pixel's *centre*
+  height (a centre pixel is on the line and within half a pixel of its
+  skeleton: the pixels hysteresis counts for a line's length; 0 for others);
+- **jumping** (level k to k + 1): the pixel reads, at the end q of its
+  level-k link, q's two level-k links, takes the one that goes on the same
+  way (the larger dot product with its own step: a line's direction field
+  may flip sign from one pixel to the next), and adds it: the step and S
+  add up, X takes the maximum. A link that does not move (the line ended)
+  adds nothing;
+- **the decision**: with S the count of both sides plus the pixel itself,
+  and X the strongest centre height among them, a pixel on the line is kept
+  when ``S >= min(min_length, 2^K + 1) - 0.5``, ``X >= strong`` and
+  ``X > 0``; a pixel off the line (but confirmed) takes the S and X of the
+  pixel nearest to its skeleton point. With ``2^K >= min_length`` even the
+  end pixels of a long enough line count it whole, so a line is kept or
+  dropped as a whole, as with hysteresis. A line of maxima that each lie
+  0.5-1 px off, alternating sides, has no centre pixel (X = 0) and is
+  dropped, as hysteresis drops it (length 0): on a faceted sphere these
+  drew a second ring 3 px inside the contour at 45 degrees.
 
-(each read at a pixel: the displacement is rounded, ``floor(d + 0.5)`` per
-axis, x right and y up), so after K levels X is the strongest height of the
-centre pixels within ``2^(K+1) - 1`` px along the tangent. A pixel is kept
-when it is confirmed, ``X >= strong`` and ``X > 0``, with its own X if it is
-on the line, else that of the pixel nearest to its skeleton point. A true
-line always passes within half a pixel of some pixel centre (within 0.35 px
-at 45 degrees); a piece of maxima that each lie 0.5-1 px off, alternating
-sides, has no centre and is dropped, as hysteresis drops it (length 0):
-on a faceted sphere these pieces drew a second ring 3 px inside the
-contour at 45 degrees. K levels cost 2K
-reads; K covers the layer's *Minimum Length* (at least 2 levels, 7 px).
+K levels cost 4K + 6 reads (3 link candidates per side, 2 links at the end
+of each side's link per level): ``K = ceil(log2(min_length))``, at least 2
+and at most :data:`MAX_LEVELS` (a minimum length of 32 px; longer ones count
+as 33).
 
-Not built: the *Minimum Length* test itself. Counting a line's length along
-straight taps was measured on the scan demo's creases (``surface_edge``,
-whose profile direction is not the normal of the line): the count of a
-line that hysteresis keeps has a median of 11 px of the 31 px it spans, and
-the test dropped 88 % of the kept pixels. Following the line itself
-(pointer jumping along linked pixels) is the way to it; it is not done.
-
-Limits: the taps go straight, so a line curving away is searched for its
-strength only near the pixel; a strong line within the band of a weak one
-lends it its strength; lines fading below *Threshold* are cut there, as
-with hysteresis.
+Limits: a chain that misses a link (a gap of more than a pixel, a sharp
+turn, a junction where the next pixel belongs to another line) ends there,
+so a line broken that way is judged in pieces; chains that meet at a
+junction count each other's pixels; two chains that run into each other
+can count a stretch twice (a loop shorter than ``2^K`` counts its pixels
+more than once, so a small closed speck may pass). Lines fading below
+*Threshold* are cut there, as with hysteresis.
 
 **Ink by the nearest skeleton** (the gather form of stamping). Every kept
 pixel is a *seed*: its skeleton point (as the offset ``r = s - p`` from the
@@ -80,30 +97,19 @@ import numpy as np
 from .brushes import FILTER_WIDTH, band_coverage
 from .lines import Profiles
 
-__all__ = ["BAND", "CENTRE", "MAX_LEVELS", "MAX_PASSES", "support_levels", "strength_levels",
-           "spread_passes", "on_line", "support", "kept", "seeds", "spread", "ink"]
+__all__ = ["BAND", "CENTRE", "MAX_LEVELS", "MAX_PASSES", "chain_levels", "chain_reach",
+           "spread_passes", "on_line", "chain", "kept", "seeds", "spread", "ink"]
 
 _F32 = np.float32
 
 #: A pixel is on its line when its skeleton point is closer than this (px).
 BAND = 1.0
-#: At most this many doubling levels (a reach of 63 px).
+#: At most this many pointer-jumping levels (a minimum length of up to 32 px).
 MAX_LEVELS = 5
 #: At most this many spreading passes (brushes up to about 7 px wide reach their edge).
 MAX_PASSES = 6
 #: The score of "no seed".
 _NONE = _F32(-1e9)
-
-
-def support_levels(min_length):
-    """Doubling levels K whose reach ``2^(K+1) - 1`` px covers ``min_length``
-    px (0 for 1 px or less), at most :data:`MAX_LEVELS`."""
-    m = float(min_length)
-    if not (np.isfinite(m) and m >= 0):
-        raise ValueError(f"min_length must be finite and >= 0; got {min_length!r}")
-    if m <= 1.0:
-        return 0
-    return min(MAX_LEVELS, int(math.ceil(math.log2(m + 1.0))) - 1)
 
 
 def spread_passes(size):
@@ -150,42 +156,91 @@ def _read(plane, rows, cols, dx, dy):
 CENTRE = 0.5
 
 
-def support(profiles: Profiles, on, levels):
-    """X (H, W) float32: the strongest height of the centre pixels (``on``
-    and ``|offset| < CENTRE``) within reach along the tangent after
-    ``levels`` doubling levels (module doc)."""
+def _links(profiles, on, centre_height):
+    """Level-0 links ``[(dx, dy, S, X)] * 2`` (forward, backward) of every
+    pixel on the line (module doc)."""
     H, W = on.shape
     off, dx, dy = _planes(profiles)
-    tx, ty = -dy, dx                                  # the tangent (x right, y up)
+    tx, ty = -dy, dx
+    rows, cols = np.mgrid[0:H, 0:W]
+    onf = on.astype(_F32)
+    rx, ry = off * dx, off * dy                       # to the skeleton point
+    out = []
+    for sign in (_F32(1), _F32(-1)):
+        bx, by, got = np.zeros_like(rx), np.zeros_like(rx), np.zeros_like(rx)
+        for side in (_F32(0), _F32(1), _F32(-1)):
+            fx = _round(rx + sign * tx + side * dx)
+            fy = _round(ry + sign * ty + side * dy)
+            moved = ((fx * fx + fy * fy) > _F32(0.25)).astype(_F32)
+            hit = _read(onf, rows, cols, fx, fy) * moved * (1 - got)
+            bx += hit * fx
+            by += hit * fy
+            got += hit
+        link = onf * got
+        out.append([bx * link, by * link, link, link * _read(centre_height, rows, cols, bx, by)])
+    return out
+
+
+def chain(profiles: Profiles, on, levels):
+    """``(S, X)`` (H, W) float32: the line pixels within ``2^levels`` steps
+    along the line on both sides and the pixel itself, and the strongest
+    centre height among them (module doc)."""
+    H, W = on.shape
+    off = np.asarray(profiles.offset, _F32)
     rows, cols = np.mgrid[0:H, 0:W]
     centre = on & (np.abs(off) < _F32(CENTRE))
-    X = np.where(centre, np.asarray(profiles.height, _F32), 0).astype(_F32)
-    for k in range(int(levels)):
-        t = _F32(2 ** k)
-        ux, uy = _round(t * tx), _round(t * ty)
-        X = np.maximum(X, np.maximum(_read(X, rows, cols, ux, uy), _read(X, rows, cols, -ux, -uy)))
-    return X
+    xc = np.where(centre, np.asarray(profiles.height, _F32), 0).astype(_F32)
+    sides = _links(profiles, on, xc)
+    for _ in range(int(levels)):
+        new = []
+        for px, py, S, X in sides:
+            moved = ((px * px + py * py) > _F32(0.25)).astype(_F32)
+            qa = [_read(a, rows, cols, px, py) for a in sides[0]]
+            qb = [_read(a, rows, cols, px, py) for a in sides[1]]
+            use_a = _F32(1) - ((qb[0] * px + qb[1] * py) > (qa[0] * px + qa[1] * py))
+            c = [b * (1 - use_a) + a * use_a for a, b in zip(qa, qb)]
+            new.append([px + moved * c[0], py + moved * c[1], S + moved * c[2],
+                        np.maximum(X, moved * c[3])])
+        sides = new
+    S = sides[0][2] + sides[1][2] + on.astype(_F32)
+    X = np.maximum(np.maximum(sides[0][3], sides[1][3]), xc)
+    return S.astype(_F32), X.astype(_F32)
 
 
-def strength_levels(min_length):
-    """Doubling levels of the *Strong* search: :func:`support_levels` of
-    ``min_length``, at least 2."""
-    return max(2, support_levels(min_length))
+def chain_levels(min_length):
+    """Pointer-jumping levels K for ``min_length`` px: ``ceil(log2(min_length))``,
+    at least 2, at most :data:`MAX_LEVELS`."""
+    m = float(min_length)
+    if not (np.isfinite(m) and m >= 0):
+        raise ValueError(f"min_length must be finite and >= 0; got {min_length!r}")
+    need = int(math.ceil(math.log2(m))) if m > 1 else 0
+    return max(2, min(MAX_LEVELS, need))
 
 
-def kept(profiles: Profiles, threshold=0.0, strong=0.0, *, levels=2, band=BAND,
-         min_curvature=1e-4):
+def chain_reach(levels):
+    """The longest line (px) ``levels`` levels count from its end pixel."""
+    return float(2 ** int(levels) + 1)
+
+
+def kept(profiles: Profiles, threshold=0.0, strong=0.0, min_length=0.0, *, levels=None,
+         band=BAND, min_curvature=1e-4):
     """Bool (H, W): the pixels whose line the compositor keeps (module doc):
-    confirmed, and ``X >= strong``, ``X > 0`` after ``levels`` doubling levels."""
+    confirmed, long enough along the line and reaching ``strong`` (and a
+    centre pixel). ``levels`` defaults to :func:`chain_levels` of
+    ``min_length``."""
+    if levels is None:
+        levels = chain_levels(min_length)
     ok, on = on_line(profiles, threshold, band=band, min_curvature=min_curvature)
-    X = support(profiles, on, levels)
+    S, X = chain(profiles, on, levels)
     off, dx, dy = _planes(profiles)
     H, W = on.shape
     rows, cols = np.mgrid[0:H, 0:W]
     ux, uy = _round(off * dx), _round(off * dy)       # to the skeleton's pixel
-    X_s = np.where(on, X, _read(X, rows, cols, ux, uy))   # a pixel on the line judges itself
+    S_s = np.where(on, S, _read(S, rows, cols, ux, uy))    # a pixel on the line judges itself
+    X_s = np.where(on, X, _read(X, rows, cols, ux, uy))
     on_s = _read(on.astype(_F32), rows, cols, ux, uy) > 0.5
-    return ok & (on | on_s) & ~(X_s < _F32(strong)) & (X_s > 0)
+    need = _F32(min(float(min_length), chain_reach(levels)) - 0.5)
+    return ok & (on | on_s) & ~(X_s < _F32(strong)) & (X_s > 0) & ~(S_s < need)
 
 
 def seeds(profiles: Profiles, keep):
@@ -236,12 +291,11 @@ def ink(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_length=0
     for a layer (kept lines, round brushes of diameter ``size`` on the
     nearest skeleton point) and the spread seed planes ``(rx, ry, height)``
     (a pixel's colour is read at ``p + r``). ``levels`` defaults to
-    :func:`strength_levels` of ``min_length``, ``passes`` to
+    :func:`chain_levels` of ``min_length``, ``passes`` to
     :func:`spread_passes` of ``size``."""
     if not (np.isfinite(size) and size > 0):
         raise ValueError(f"size must be finite and > 0; got {size!r}")
-    keep = kept(profiles, threshold, strong,
-                levels=strength_levels(min_length) if levels is None else levels)
+    keep = kept(profiles, threshold, strong, min_length, levels=levels)
     radius = 0.5 * float(size)
     seed = spread(seeds(profiles, keep), spread_passes(size) if passes is None else passes, radius)
     rx, ry, h = seed

@@ -160,7 +160,7 @@ def test_limits_are_reported():
     assert any("Z (Depth) pass" in m and "is off" in m for m in errors)
     assert any("Render Region" in m for m in warnings)
     assert any("Cycles" in m and "viewport" in m for m in warnings)
-    assert any("Minimum Length is not applied" in m for m in warnings)
+    assert any("followed pixel to pixel for Minimum Length" in m for m in warnings)
 
 
 # --------------------------------------------------------------------------

@@ -128,16 +128,19 @@ def test_ink_layer_is_gathered_ink_and_lays_over_the_image():
     res = ce.evaluate(groups.LINES, {"Depth": depth, "Image": img, "Silhouette": desc.silhouette}, ["Layer.A", "Layer.R", "Image.G"],
                       size=(W, H), camera=True, params=groups.lines_params("contour", 4, 0),
                       values={"Size": 2.5, "Threshold": 0.0005, "Colour": [1.0, 0.0, 0.0, 1.0],
-                              "Opacity": 0.8})
+                              "Opacity": 0.8, "Minimum Length": 8.0, "Reference Height": float(H)})
     ref, _seed = line_gather.ink(p, 2.5, threshold=0.0005, opacity=0.8, min_length=8.0)
     assert ref.max() > 0.75 and (ref > 0.5).sum() > 100
     assert _mostly_within(np.abs(res["Layer.A"] - ref))
     assert _mostly_within(np.abs(res["Layer.R"] - ref))          # premultiplied red ink
     # green over the image: image * (1 - alpha) + 0
     assert _mostly_within(np.abs(res["Image.G"] - img[..., 1] * (1 - ref)))
-    # every pixel the NumPy renderer inks is within a pixel of the compositor's ink
-    # (which also draws where the splat ink breaks, between pixels at silhouettes)
-    splat = brushes.render(p, "ink", size=2.5, ink_width=1.0, min_height=0.0005)[..., 3]
+    # every pixel the NumPy renderer inks from the kept profiles is within a pixel of the
+    # compositor's ink (which also draws where the splat ink breaks, between pixels at silhouettes)
+    import dataclasses
+    keep = line_gather.kept(p, 0.0005, 0.0, 8.0)
+    splat = brushes.render(dataclasses.replace(p, valid=p.valid & keep), "ink", size=2.5,
+                           ink_width=1.0, min_height=0.0005)[..., 3]
     a, b = ref > 0.5, splat > 0.5
     near = line_metrics.dilate(a, 1)
     assert b.sum() > 100 and (near & b).sum() / b.sum() > 0.98
@@ -154,7 +157,8 @@ def test_ramp_colour_follows_the_profile_height():
                       ["Layer.R", "Layer.B", "Layer.A"], size=(W, H), camera=True,
                       params=groups.lines_params("contour", 4, 0, "ramp"),
                       values={"Size": 2.5, "Ramp Low Colour": list(low) + [1.0],
-                              "Ramp High Colour": list(high) + [1.0], "Ramp Low": lo, "Ramp High": hi})
+                              "Ramp High Colour": list(high) + [1.0], "Ramp Low": lo, "Ramp High": hi,
+                              "Minimum Length": 8.0, "Reference Height": float(H)})
     alpha, seed = line_gather.ink(p, 2.5, min_length=8.0)
     t = np.clip((seed[2] - lo) / (hi - lo), 0, 1)     # the height of the nearest skeleton's line
     for ch, key in ((0, "Layer.R"), (2, "Layer.B")):
@@ -182,7 +186,7 @@ def test_pencil_and_airbrush_are_profile_gathered(mode):
                       params=groups.lines_params("ridge", 4, 0, "fixed", mode),
                       values={"Size": 3.0, "Height Scale": hs, "Softness": 1.2, "Sigma Scale": 0.15})
     kw = dict(height_scale=hs, pencil_sigma=1.2, sigma_scale=0.15)
-    keep = line_gather.kept(p, 0.0, 0.0, levels=line_gather.strength_levels(8.0))
+    keep = line_gather.kept(p, 0.0, 0.0, 0.0, levels=line_gather.chain_levels(8.0))
     ref = brushes.profile_gathered(p, mode, 3.0, **kw) * keep
     assert ref.max() > 0.5
     assert _mostly_within(np.abs(res["Layer.A"] - ref))
@@ -238,7 +242,7 @@ def test_noisy_sphere_contour_is_one_clean_line_through_the_group():
                       size=(Ws, Hs), params=groups.lines_params("contour", 4, 0, shape=(Hs, Ws),
                                                                 min_length=spec.min_length, size=4.0),
                       values={"Size": 4.0, "Threshold": thr, "Strong": strong,
-                              "Reference Height": float(Hs)})
+                              "Minimum Length": spec.min_length, "Reference Height": float(Hs)})
     alpha = res["Layer.A"]
     assert line_metrics.silhouette_coverage(alpha, depth) > 0.95
     assert line_metrics.fragments(alpha).count == 0

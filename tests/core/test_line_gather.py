@@ -27,14 +27,14 @@ def _segment(H=40, W=64, row=20.3, c0=20, c1=40, height=1.0, reach=1.5):
 
 
 def test_levels_and_passes():
-    assert lg.support_levels(0) == 0 and lg.support_levels(1) == 0
-    assert lg.support_levels(3) == 1 and lg.support_levels(7) == 2 and lg.support_levels(8) == 3
-    assert lg.support_levels(1000) == lg.MAX_LEVELS
-    assert lg.strength_levels(0) == 2
+    assert lg.chain_levels(0) == 2 and lg.chain_levels(4) == 2
+    assert lg.chain_levels(8) == 3 and lg.chain_levels(9) == 4 and lg.chain_levels(20) == 5
+    assert lg.chain_levels(1000) == lg.MAX_LEVELS
+    assert lg.chain_reach(3) == 9.0
     assert lg.spread_passes(0.5) == 2 and lg.spread_passes(2.0) == 3 and lg.spread_passes(4.0) == 4
     assert lg.spread_passes(100.0) == lg.MAX_PASSES
     with pytest.raises(ValueError):
-        lg.support_levels(-1)
+        lg.chain_levels(-1)
     with pytest.raises(ValueError):
         lg.spread_passes(0)
 
@@ -84,9 +84,9 @@ def test_strong_is_looked_for_along_the_line():
     cols = np.arange(W, dtype=_F32)
     ramp = np.clip(0.2 + 0.8 * (cols - 10) / 50.0, 0.2, 1.0)       # passes 0.9 at column 53.75
     p = _segment(H, W, row=20.0, c0=10, c1=60, height=ramp[None, :])
-    keep = lg.kept(p, 0.1, 0.9, levels=3)                           # reach 7 px each side
+    keep = lg.kept(p, 0.1, 0.9, levels=3)                           # 8 px along each side
     on_row = keep[20]
-    assert on_row[47:61].all() and not on_row[10:46].any()
+    assert on_row[46:61].all() and not on_row[10:46].any()
     # a weak line at row 30 beside the strong one at row 26: the weak one goes
     strong = _segment(H, W, row=26.0, c0=10, c1=60, height=1.0)
     weak = _segment(H, W, row=30.0, c0=10, c1=60, height=0.3)
@@ -95,7 +95,50 @@ def test_strong_is_looked_for_along_the_line():
                                          getattr(weak, f), getattr(strong, f))
                              for f in ("offset", "height", "curvature", "step", "direction", "valid")})
     keep = lg.kept(both, 0.1, 0.9, levels=3)
-    assert keep[26, 12:59].all() and not keep[29:32].any()
+    assert keep[26, 10:61].all() and not keep[29:32].any()
+
+
+def _ring(R=15.0, H=48, W=48, start=None, stop=None):
+    """Profiles of a circle of radius R about the frame's centre (an arc
+    between the angles ``start`` and ``stop`` when given)."""
+    rows, cols = np.mgrid[0:H, 0:W].astype(_F32)
+    x, y = cols - W / 2 + 0.5, -(rows - H / 2 + 0.5)
+    r = np.hypot(x, y)
+    ang = np.arctan2(y, x)
+    valid = np.abs(r - R) <= 1.5
+    if start is not None:
+        valid &= (ang >= start) & (ang <= stop)
+    d = np.stack([x / r, y / r], 2).astype(_F32)
+    z = lambda a: np.where(valid, a, 0).astype(_F32)
+    return lines.Profiles(offset=z(R - r), height=z(np.ones_like(r)), curvature=z(-np.ones_like(r)),
+                          step=np.ones((H, W), _F32), direction=np.where(valid[..., None], d, 0),
+                          valid=valid)
+
+
+def test_minimum_length_follows_curved_lines():
+    """Pointer jumping counts a line along its own course: a whole circle (94 px)
+    and a quarter arc (24 px) are longer than 20 px and stay whole, a 10 px arc
+    goes; the straight taps it replaces counted a curved line short."""
+    ring = _ring()
+    keep = lg.kept(ring, 0.1, 0.5, 20.0)
+    ok, on = lg.on_line(ring, 0.1)
+    assert keep[on].all()
+    S, _X = lg.chain(ring, on, lg.chain_levels(20.0))
+    assert S[on].min() >= 21                    # at least min(20, 2^5 + 1) along the circle
+    quarter = _ring(start=0.0, stop=np.pi / 2)
+    _ok, qon = lg.on_line(quarter, 0.1)
+    assert lg.kept(quarter, 0.1, 0.5, 20.0)[qon].all()
+    short = _ring(start=0.0, stop=10.0 / 15.0)
+    _ok, son = lg.on_line(short, 0.1)
+    assert son.sum() >= 8 and not lg.kept(short, 0.1, 0.5, 20.0).any()
+
+
+def test_short_straight_pieces_are_specks():
+    long_ = _segment(c0=10, c1=30)              # 21 px
+    short = _segment(c0=10, c1=15)              # 6 px
+    assert lg.kept(long_, 0.1, 0.5, 12.0)[20, 10:31].all()
+    assert not lg.kept(short, 0.1, 0.5, 12.0).any()
+    assert lg.kept(short, 0.1, 0.5, 4.0)[20, 10:16].all()
 
 
 def test_noisy_sphere_contour_is_one_clean_line():

@@ -78,8 +78,8 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=Non
     of its height field (run as the multiscale plan of ``core.multiscale``
     for a frame of ``shape`` (H, W); ridges and valleys take the
     descriptor's), and the gathers of ``core.line_gather`` for a layer of
-    ``min_length`` and brush ``size`` px at that frame size: the doubling
-    levels of its *Strong* search and the ink's spreading passes."""
+    ``min_length`` and brush ``size`` px at that frame size: the pointer-
+    jumping levels that follow its lines and the ink's spreading passes."""
     if mode not in MODES:
         raise ValueError("mode must be one of %s; got %r" % (", ".join(MODES), mode))
     if kind not in KINDS:
@@ -92,7 +92,7 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=Non
     from ...core import line_gather
     steps = int(steps) if kind not in ("ridge", "valley") else 0
     shape = None if shape is None else [int(shape[0]), int(shape[1])]
-    levels = line_gather.strength_levels(min_length)
+    levels = line_gather.chain_levels(min_length)
     return {
         "kind": kind, "colour": colour, "mode": mode, "samples": k, "samples_plus_one": float(k + 1),
         "samples_plus_eps": float(k) + 1e-6, "taps": 2 * k + 1,
@@ -102,7 +102,7 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=Non
         "steps": steps, "iterations": float(steps), "iterations_or_one": float(max(steps, 1e-6)),
         "pyramid": pyramid_params(multiscale.plan(steps, shape=shape)), "shape": shape,
         "sobel_compat": 0 if compat.IS_5 else 1,
-        "strength_levels": levels, "strength_dist": [float(2 ** k) for k in range(levels)],
+        "chain_levels": levels, "chain_reach": line_gather.chain_reach(levels),
         "spread_passes": line_gather.spread_passes(size) if mode == "ink" else 0,
     }
 

@@ -29,6 +29,7 @@ as ``[(level, message)]`` with level 'ERROR' or 'WARNING'.
 import bpy
 
 from ...core import descriptor as core_descriptor
+from ...core import line_gather
 from .. import compat
 from ..descriptor import descriptor_frames
 from . import groups
@@ -237,10 +238,12 @@ def layer_limits(layer):
                    % layer.mode.title())
     if layer.footprint != 'disk':
         out.append("the %s footprint is drawn as a round brush" % layer.footprint.lower())
-    if layer.min_length > 0:
-        out.append("Minimum Length is not applied: the compositor cannot follow a line to measure "
-                   "it (Strong is looked for along the line's tangent within that length; a "
-                   "profile draws only where its skeleton lies on the line)")
+    if layer.min_length > line_gather.chain_reach(line_gather.MAX_LEVELS):
+        out.append("Minimum Length counts at most %d px along a line in the compositor: longer "
+                   "minimums act as %d px" % ((line_gather.chain_reach(line_gather.MAX_LEVELS),) * 2))
+    if layer.min_length > 0 or layer.strong > layer.threshold:
+        out.append("lines are followed pixel to pixel for Minimum Length and Strong (a line broken "
+                   "by a gap over a pixel, or at a junction, is judged in pieces)")
     noisy = [n for n, v in (("colour jitter", layer.color_jitter), ("wobble", layer.wobble),
                             ("wobble rotation", layer.wobble_rotation)) if v > 0]
     if noisy:
@@ -305,6 +308,7 @@ def layer_values(scene, layer):
     values = {"Iterations": float(params["steps"]), "Reference Height": float(h),
               "Threshold": float(spec.threshold) * ref,
               "Strong": max(float(spec.strong), float(spec.threshold)) * ref,
+              "Minimum Length": float(layer.min_length) * ratio,
               "Size": float(layer.size), "Colour": _linear(layer.color) + [1.0],
               "Ramp Low Colour": _linear(layer.ramp_low) + [1.0],
               "Ramp High Colour": _linear(layer.ramp_high) + [1.0],
