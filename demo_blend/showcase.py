@@ -105,33 +105,35 @@ def plan(compositor_lines=None):
     items = [
         Item("relief_beauty.png", "shading", "Plain render",
              "Cycles, the scene's own materials: the reference for the styles beside it.",
-             "render", "relief", 11),
+             "render", "relief", 16),
         Item("relief_descriptor.png", "message", "Curvature descriptor",
              "Mean curvature seen from the camera: the engraved grooves orange "
-             "(concave), their rims and the tablet's edges blue (convex), outlines black.", "python", "relief", 8),
+             "(concave), their rims and the tablet's edges blue (convex), outlines black.",
+             "python", "relief", 2),
         Item("relief_descriptor_importance.png", "message", "Descriptor with a focus distance",
              "A focus distance at the tablet's near edge: full detail there, a coarser "
-             "scale towards the far edge (subtle on this shallow tablet).", "python", "relief", 1),
+             "scale towards the far edge (subtle on this shallow tablet).",
+             "python", "relief", 0.5),
         Item("relief_descriptor_far.png", "message", "Descriptor, camera twice as far",
              "Same colour scale: the automatic level of detail keeps the letters and rings "
-             "as the tablet shrinks on screen.", "python", "relief", 1),
+             "as the tablet shrinks on screen.", "python", "relief", 0.5),
         Item("relief_style_radiance_scaling_cycles.png", "shading", "Radiance Scaling",
              "Light is scaled by curvature: convex edges catch more, grooves less, so every "
-             "engraved stroke gets a crisp rim.", "material", "relief_styles", 11),
+             "engraved stroke gets a crisp rim.", "material", "relief_styles", 18),
         Item("relief_style_pencil_cycles.png", "shading", "Pencil",
              "A relief map in pencil tones: dark where the surface turns away, paper where it "
-             "faces the viewer.", "material", "relief_styles", 8, optional=True),
+             "faces the viewer.", "material", "relief_styles", 17, optional=True),
         Item("relief_deferred_radiance_scaling_cycles.png", "shading",
              "Radiance Scaling, deferred",
              "The same style applied after the render, on its light passes, by Blender's own "
-             "compositor: no material is touched.", "compositor", "relief_deferred", 20),
+             "compositor: no material is touched.", "compositor", "relief_deferred", 27),
         Item("scan_beauty.png", "lines", "Plain render",
              "Blender's own render of the rock, Cycles without its denoiser: the frame "
-             "every picture beside it starts from.", "render", "scan_freestyle", 15),
+             "every picture beside it starts from.", "render", "scan_freestyle", 9),
         Item("scan_freestyle.png", "lines", "Freestyle",
              "Blender's built-in lines, default line set, on the same render: the outline, "
              "doubled and broken where bumps graze it, and nothing inside.", "freestyle",
-             "scan_freestyle", 35),
+             "scan_freestyle", 11),
     ]
     for name, why in SCAN_PRESETS:
         slug = render_gallery.preset_slug(name)
@@ -140,17 +142,17 @@ def plan(compositor_lines=None):
             items.append(Item("scan_compositor_%s.png" % slug, "lines", name,
                               "Preset %s, set up for Expressive Compositing and rendered by "
                               "Blender itself (F12, blender -b): %s" % (name, why),
-                              "compositor", "scan_compositor", 28))
+                              "compositor", "scan_compositor", 14))
         else:
             items.append(Item("scan_python_%s.png" % slug, "lines", name,
                               "Preset %s through the Python stage (render --preset; Blender "
                               "4.5's compositor draws no lines): %s" % (name, why),
-                              "python", "scan_python", 22))
+                              "python", "scan_python", 21))
     if compositor_lines:
         items.append(Item("scan_python_comic_ink.png", "lines", "Comic ink, Python stage",
                           "The same preset through the Python stage (render --preset, "
                           "materials and NumPy lines) instead of the compositor.",
-                          "python", "scan_python", 22, optional=True))
+                          "python", "scan_python", 21, optional=True))
     return items
 
 
