@@ -122,7 +122,8 @@ def plan(compositor_lines=None):
              "engraved stroke gets a crisp rim.", "material", "relief_styles", 18),
         Item("relief_style_pencil_cycles.png", "shading", "Pencil",
              "A relief map in pencil tones: dark where the surface turns away, paper where it "
-             "faces the viewer.", "material", "relief_styles", 17, optional=True),
+             "faces the viewer; the stone's fine grain shows as speckle.",
+             "material", "relief_styles", 17, optional=True),
         Item("relief_deferred_radiance_scaling_cycles.png", "shading",
              "Radiance Scaling, deferred",
              "The same style applied after the render, on its light passes, by Blender's own "
