@@ -782,7 +782,8 @@ def main(argv=None):
         elapsed = time.time() - t_start
         done_w = sum(weights[k] for k in finished)
         left_w = sum(w for k, w in weights.items() if k not in finished)
-        left = left_w * (elapsed / done_w if done_w else 60.0)
+        size = ((args.percentage or DEFAULT_PERCENTAGE) / DEFAULT_PERCENTAGE) ** 2
+        left = left_w * (elapsed / done_w if done_w else 60.0 * min(1.0, size))
         print("[%d:%02d, about %d min left] %s" % (elapsed // 60, elapsed % 60,
                                                    int(round(left / 60.0)), msg), flush=True)
 
