@@ -158,12 +158,13 @@ def check(scene, passes=True):
                                      deferred_label(st.deferred_style), ", ".join(off),
                                      "es" if len(off) > 1 else "", vl.name,
                                      "are" if len(off) > 1 else "is", "them" if len(off) > 1 else "it")))
-        if compat.normalise_engine(scene.render.engine) == 'CYCLES' and scene.cycles.use_denoising:
-            out.append(('WARNING', "Cycles denoises the Combined image but not the light passes: "
-                                   "the deferred style's change to the denoised frame comes from "
-                                   "the noisy passes, so noise shows where it changes the frame "
-                                   "most. Render more samples, or denoise the passes with "
-                                   "Denoise nodes"))
+
+    if passes and is_set_up(scene) and denoises_passes(scene) and tree is not None \
+            and not _ours(tree, "denoise"):
+        out.append(('WARNING', "Cycles denoises the Combined image, but the deferred %s still "
+                               "reads the noisy light passes: run Set Up Expressive Compositing "
+                               "again so that it reads them through Denoise nodes"
+                    % deferred_label(st.deferred_style)))
     if compat.normalise_engine(scene.render.engine) == 'CYCLES':
         out.append(('WARNING', "Cycles: the viewport compositor gets no render passes (Blender "
                                "shows them for EEVEE only), so the lines appear in final renders "
@@ -539,11 +540,19 @@ def read_layer(scene, rl=None):
     return render_layer(scene)
 
 
+def _flag_owner(vl, flag):
+    """``(owner, attribute)`` of a pass flag: ``"cycles.x"`` is ``vl.cycles.x``."""
+    if flag.startswith("cycles."):
+        return getattr(vl, "cycles", None), flag[len("cycles."):]
+    return vl, flag
+
+
 def _enable_pass(scene, vl, flag):
     """Turn the pass ``flag`` of view layer ``vl`` on, noting it on ``scene`` for :func:`remove`."""
-    if not hasattr(vl, flag) or getattr(vl, flag):
+    owner, attr = _flag_owner(vl, flag)
+    if owner is None or not hasattr(owner, attr) or getattr(owner, attr):
         return
-    setattr(vl, flag, True)
+    setattr(owner, attr, True)
     _note(scene, "passes", [vl.id_data.name, vl.name, flag])
 
 
@@ -667,7 +676,7 @@ def signature(scene):
              scene.render.resolution_x, max(100, scene.render.resolution_percentage),
              st.importance_mode, st.focus_distance, st.focus_falloff,
              st.importance_image.name if st.importance_image else None,
-             st.deferred_style, sorted(deferred_values(st).items()),
+             st.deferred_style, sorted(deferred_values(st).items()), denoises_passes(scene),
              sorted((p, tuple(tuple(k.co) for k in fc.keyframe_points))
                     for p, fc in _animated_paths(scene).items() if p.startswith("expressive."))]
     for l in st.line_layers:
@@ -679,7 +688,8 @@ def signature(scene):
 #: The line layer settings the nodes hold (the signature reads them).
 LAYER_FIELDS = ("enabled", "kind", "iterations", "relative_scale", "samples", "size", "threshold",
                 "height_scale", "color_source", "color", "ramp_low", "ramp_high", "opacity", "mode",
-                "pencil_sigma", "paper", "interruptions", "noise_scale", "seed")
+                "pencil_sigma", "paper", "interruptions", "noise_scale", "seed", "strong",
+                "min_length")
 
 
 def _chain(tree):
@@ -813,19 +823,28 @@ def _sync(scene, tree, out, rl):
             "deferred": next(iter(_ours(tree, "deferred")), None)}
 
 
+#: The light passes a denoised frame's deferred style reads through Denoise nodes (the
+#: colour passes are albedos: nearly free of noise).
+DENOISED_PASSES = ("Diffuse Direct", "Diffuse Indirect", "Glossy Direct", "Glossy Indirect")
+
+
+def denoises_passes(scene):
+    """Whether the deferred style reads its light passes through Denoise nodes: a
+    Cycles render that denoises its frame, with a style that reads light passes."""
+    return (compat.normalise_engine(scene.render.engine) == 'CYCLES'
+            and bool(getattr(scene.cycles, "use_denoising", False))
+            and scene.expressive.deferred_style in PASS_STYLES)
+
+
 def _deferred(scene, tree, frame, rl, dnode, node, source, out):
     """The scene's deferred style node between ``source`` and the lines (made,
     updated or removed, ours only). Returns what the lines read."""
     from ..nodes import node_builder
     st = scene.expressive
     name = DEFERRED_GROUPS.get(st.deferred_style)
-    if name is None:
-        if node is not None:
-            _remove_node(tree, node)
-        return source
-    if not deferred_supported(st.deferred_style):
-        if node is not None:
-            _remove_node(tree, node)
+    if name is None or not deferred_supported(st.deferred_style):
+        for n in ([node] if node is not None else []) + _ours(tree, "denoise"):
+            _remove_node(tree, n)
         return source              # 4.5's Map UV has no bilinear read: reported by check()
     if st.deferred_style in PASS_STYLES:       # the light passes it reads (also when the
         vl = read_layer(scene, rl)              # panel switches to it after set-up)
@@ -846,15 +865,39 @@ def _deferred(scene, tree, frame, rl, dnode, node, source, out):
     node.location = (out.location.x - 260 * (len(_ours(tree, "lines")) + 1) - 40, out.location.y - 250)
     _link(tree, source, node.inputs["Image"])
     _link(tree, rl.outputs["Image"], node.inputs["Combined"])
-    for _, name5, name4 in LIGHT_PASSES:
+    denoise = denoises_passes(scene)
+    if denoise:
+        _enable_pass(scene, read_layer(scene, rl), "cycles.denoising_store_passes")
+    albedo, normal = rl.outputs.get("Denoising Albedo"), rl.outputs.get("Denoising Normal")
+    denoisers = {n.get("expressive_pass"): n for n in _ours(tree, "denoise")}
+    for i, (_, name5, name4) in enumerate(LIGHT_PASSES):
         if node.inputs.get(name5) is None:
             continue
         sock = compat.render_pass(rl, name5, name4)
-        if sock is not None:
+        dn = denoisers.pop(name5, None)
+        if sock is not None and denoise and name5 in DENOISED_PASSES and albedo is not None \
+                and albedo.enabled and normal is not None and normal.enabled:
+            if dn is None:
+                dn = _new(tree, 'CompositorNodeDenoise', "denoise")
+                dn["expressive_pass"] = name5
+                dn.parent = frame
+            dn.label = "Expressive Denoise: %s" % name5
+            dn.location = (node.location.x - 220, node.location.y - 160 * i)
+            _link(tree, sock, dn.inputs["Image"])
+            _link(tree, albedo, dn.inputs["Albedo"])
+            _link(tree, normal, dn.inputs["Normal"])
+            _link(tree, dn.outputs[0], node.inputs[name5])
+        elif sock is not None:
+            if dn is not None:
+                _remove_node(tree, dn)
             _link(tree, sock, node.inputs[name5])
         else:
+            if dn is not None:
+                _remove_node(tree, dn)
             for link in list(node.inputs[name5].links):
                 tree.links.remove(link)
+    for dn in denoisers.values():          # passes no longer read
+        _remove_node(tree, dn)
     for name in ("Mean", "k1", "k2", "Direction 1", "Valid"):
         if node.inputs.get(name) is not None:
             _link(tree, dnode.outputs[name], node.inputs[name])
@@ -1005,7 +1048,8 @@ def cycles_views(scene):
 def _pass_in_use(tree, flag):
     """Whether a node of the user's reads the pass of ``flag`` from a Render Layers node."""
     names = {"use_pass_normal": ("Normal",), "use_pass_z": ("Depth",),
-             "use_pass_position": ("Position",)}
+             "use_pass_position": ("Position",),
+             "cycles.denoising_store_passes": ("Denoising Normal", "Denoising Albedo")}
     names.update({f: (n5, n4) for f, n5, n4 in LIGHT_PASSES})
     ours = set(_ours(tree)) if tree is not None else set()
     for rl in (n for n in (tree.nodes if tree is not None else []) if n.bl_idname == 'CompositorNodeRLayers'):
@@ -1046,8 +1090,9 @@ def remove(scene):
                                           (scene.get(CHANGED_KEY) or {}).get("passes", [])]:
             sc = bpy.data.scenes.get(flag_scene)
             vl = sc.view_layers.get(vl_name) if sc is not None else None
-            if vl is not None and getattr(vl, flag, False) and not _pass_in_use(tree, flag):
-                setattr(vl, flag, False)
+            owner, attr = _flag_owner(vl, flag) if vl is not None else (None, flag)
+            if owner is not None and getattr(owner, attr, False) and not _pass_in_use(tree, flag):
+                setattr(owner, attr, False)
         for n in _ours(tree):
             if n.get(NODE_KEY) not in ("output", "render_layers"):
                 _remove_node(tree, n)
