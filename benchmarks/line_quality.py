@@ -4,6 +4,7 @@ Run (from the repository root, with a bpy-module Python)::
 
     python benchmarks/line_quality.py [--quick] [--sizes 960x720,1920x1080] [--frames 3]
                                       [--samples 4] [--photos DIR] [--no-photos] [--verbose]
+                                      [--compositor]
 
 A benchmark that prints measures and goals, not a test (nothing is asserted).
 
@@ -36,6 +37,21 @@ Freestyle's pass alpha the same way (``core/line_metrics.py``):
 * flicker: the mean over consecutive frames of the residual between frame t's
   line alpha warped onto t+1 by t+1's Vector pass and frame t+1's
   (``line_metrics.flicker``; 0: lines follow the surface, about 1: unrelated).
+
+* double: doubled silhouettes, the share of the outline pixels whose
+  cross-section along the depth gradient (within 4 px) crosses two separate
+  lines (``line_metrics.double_lines``; goal <= 2 %, issue 19), contour
+  layers and Freestyle;
+* IoU: with ``--compositor``, the compositor layer's line pixels against the
+  Python stage's layer of the same preset and frame, both dilated by 1 px
+  (goal >= 0.85, issue 19).
+
+The compositor path (``--compositor``, issue 19): every preset with lines is
+set up with Set Up Expressive Compositing on the same scene, and each frame
+is Blender's own render (the same render settings as the Freestyle render,
+so the same passes), with each line node's premultiplied layer output's
+alpha routed to the frame (three layers a render): what F12 and a farm
+worker draw. Its rows are labelled "comp", the Python stage's "py".
 
 Goals (issue 13): fragments <= Freestyle's + 2 on contours and <= 5 per layer
 for creases (surface_edge), ridges and valleys; AA share >= Freestyle's;
@@ -150,6 +166,89 @@ def our_layers(scene, shots):
     return result, seconds
 
 
+def compositor_layers(scene, size, frames, samples, folder):
+    """{preset name: [(spec, {frame: alpha})]} through the compositor path
+    (see the module doc), and the seconds each preset's render took per frame."""
+    from expressive_addon.blender import compat
+    from expressive_addon.blender.compositor import setup
+    from expressive_addon.blender.lines import lines_stage
+    from expressive_addon.blender.passes_io import exr
+    from expressive_addon.blender.pipeline import presets
+    r = scene.render
+    saved = (r.engine, r.resolution_x, r.resolution_y, r.resolution_percentage, r.use_motion_blur,
+             r.use_compositing, r.filepath, r.image_settings.file_format,
+             r.image_settings.color_depth, scene.view_settings.view_transform, r.compositor_device,
+             scene.cycles.samples, scene.cycles.use_adaptive_sampling, scene.cycles.use_denoising,
+             scene.cycles.device, scene.frame_current)
+    r.engine = compat.CYCLES
+    r.resolution_x, r.resolution_y = int(size[0]), int(size[1])
+    r.resolution_percentage = 100
+    r.use_motion_blur = False
+    r.use_compositing = True
+    r.image_settings.file_format = 'OPEN_EXR'
+    r.image_settings.color_depth = '32'
+    scene.view_settings.view_transform = 'Standard'
+    r.compositor_device = 'CPU'
+    scene.cycles.samples = int(samples)
+    scene.cycles.use_adaptive_sampling = False
+    scene.cycles.use_denoising = False
+    scene.cycles.device = 'CPU'
+    result, seconds = {}, {}
+    try:
+        for name, path in sorted(presets.shipped().items()):
+            presets.apply(scene, presets.load(path), [])
+            specs = lines_stage.LinesSettings.from_scene(scene).specs
+            if not [sp for sp in specs if sp.enabled]:
+                continue
+            res = setup.setup(scene)
+            tree = res["tree"]
+            out = setup._output(tree)
+            feed = out.inputs[0].links[0].from_socket if out.inputs[0].links else None
+            nodes = sorted(res["lines"], key=lambda n: n["expressive_layer"])
+            extra = []
+            per_frame, times = {}, []
+            for f in frames:
+                scene.frame_set(f)
+                planes = []
+                t0 = time.perf_counter()
+                for k in range(0, len(nodes), 3):
+                    comb = tree.nodes.new('CompositorNodeCombineColor')
+                    extra.append(comb)
+                    for i, node in enumerate(nodes[k:k + 3]):
+                        sep = tree.nodes.new('CompositorNodeSeparateColor')
+                        extra.append(sep)
+                        tree.links.new(node.outputs["Layer"], sep.inputs[0])
+                        tree.links.new(sep.outputs[3], comb.inputs[i])
+                    tree.links.new(comb.outputs[0], out.inputs[0])
+                    r.filepath = os.path.join(folder, "comp_%s_%d_%d.exr" % (len(result), f, k))
+                    with quiet():
+                        bpy.ops.render.render(write_still=True)
+                    ch, _ = exr.read_channels(r.filepath)
+                    by = {key.rpartition(".")[2]: v for key, v in ch.items()}
+                    planes += [np.asarray(by[c], np.float32) for c in "RGB"[:len(nodes[k:k + 3])]]
+                times.append(time.perf_counter() - t0)
+                per_frame[f] = planes
+            for node in extra:
+                tree.nodes.remove(node)
+            if feed is not None:
+                tree.links.new(feed, out.inputs[0])
+            setup.remove(scene)
+            enabled = [sp for sp in specs if sp.enabled]
+            result[name] = [(spec, {f: per_frame[f][i] for f in per_frame})
+                            for i, spec in enumerate(enabled)]
+            seconds[name] = float(np.median(times))
+    finally:
+        if setup.is_set_up(scene):
+            setup.remove(scene)
+        (r.engine, r.resolution_x, r.resolution_y, r.resolution_percentage, r.use_motion_blur,
+         r.use_compositing, r.filepath, r.image_settings.file_format, r.image_settings.color_depth,
+         scene.view_settings.view_transform, r.compositor_device, scene.cycles.samples,
+         scene.cycles.use_adaptive_sampling, scene.cycles.use_denoising, scene.cycles.device,
+         frame) = saved
+        scene.frame_set(frame)
+    return result, seconds
+
+
 # --------------------------------------------------------------------------
 # measures
 
@@ -162,6 +261,7 @@ def measure(alphas, shots):
     fr = lm.fragments(a1)
     m = {"frag": fr.count, "components": fr.components, "aa": lm.aa_share(a1),
          "cover": lm.silhouette_coverage(a1, p1.depth, coverage=p1.coverage),
+         "double": lm.double_lines(a1, p1.depth),
          "ink": float((a1 > 0.5).mean())}
     if len(frames) > 1:
         try:
@@ -181,43 +281,76 @@ def _ok(flag):
     return "-" if flag is None else ("yes" if flag else "NO")
 
 
-def report(size, shots, ours, fs_m, seconds):
+MAX_DOUBLE = 0.02
+MIN_IOU = 0.85
+GOALS = ("fragments", "AA share", "coverage", "flicker", "single line", "IoU")
+
+
+def _iou(a, b):
+    da, db = lm.dilate(a > lm.LINE_THRESHOLD, 1), lm.dilate(b > lm.LINE_THRESHOLD, 1)
+    union = int((da | db).sum())
+    return float((da & db).sum() / union) if union else float("nan")
+
+
+def report(size, shots, ours, fs_m, seconds, comp=None, comp_seconds=None):
     w, h = size
     log()
-    log("%dx%d, frames %s; Freestyle: %d fragments, AA %s, cover %s, flicker %s, ink %.2f %%"
-        % (w, h, ",".join(str(f) for f in sorted(shots)), fs_m["frag"], _f(fs_m["aa"]),
-           _f(fs_m["cover"]), _f(fs_m["flicker"]), 100 * fs_m["ink"]))
-    head = ("%-23s %-9s %-14s %6s | %4s %3s | %4s %4s | %5s %5s | %6s %6s %5s | %s"
-            % ("preset", "layer", "kind", "ink%", "frag", "FS", "AA", "FS", "cover", "FS",
-               "flickr", "FS", "ratio", "goals: frag AA cover flicker"))
+    log("%dx%d, frames %s; Freestyle: %d fragments, AA %s, cover %s, double %s, flicker %s, "
+        "ink %.2f %%" % (w, h, ",".join(str(f) for f in sorted(shots)), fs_m["frag"],
+                         _f(fs_m["aa"]), _f(fs_m["cover"]), _f(fs_m["double"]),
+                         _f(fs_m["flicker"]), 100 * fs_m["ink"]))
+    head = ("%-23s %-9s %-14s %-4s %6s | %4s %3s | %4s %4s | %5s %5s | %6s | %6s %6s %5s | %5s | %s"
+            % ("preset", "layer", "kind", "path", "ink%", "frag", "FS", "AA", "FS", "cover", "FS",
+               "double", "flickr", "FS", "ratio", "IoU", "goals: frag AA cover flicker single IoU"))
     log(head)
     log("-" * len(head))
     verdicts = []
     for name, layers in ours.items():
-        for spec, alphas in layers:
-            m = measure(alphas, shots)
-            contour = spec.kind == "contour"
-            if contour:
-                g_frag = m["frag"] <= fs_m["frag"] + CONTOUR_SLACK
-            elif spec.kind in FEW_FRAGMENT_KINDS:
-                g_frag = m["frag"] <= MAX_FRAGMENTS
-            else:
-                g_frag = None
-            g_aa = None if np.isnan(m["aa"]) or np.isnan(fs_m["aa"]) else m["aa"] >= fs_m["aa"]
-            g_cov = (m["cover"] >= MIN_COVERAGE) if contour else None
-            ratio = (m["flicker"] / fs_m["flicker"]
-                     if not np.isnan(m["flicker"]) and fs_m["flicker"] > 0 else float("nan"))
-            g_fl = None if np.isnan(ratio) else ratio <= 1.0
-            verdicts.append((name, spec.name, g_frag, g_aa, g_cov, g_fl))
-            log("%-23s %-9s %-14s %6.2f | %4d %3d | %4s %4s | %5s %5s | %6s %6s %5s | %s %s %s %s"
-                % (name[:23], spec.name[:9], spec.kind, 100 * m["ink"], m["frag"], fs_m["frag"],
-                   _f(m["aa"], "%.2f"), _f(fs_m["aa"], "%.2f"),
-                   _f(m["cover"] if contour else None, "%.3f"), _f(fs_m["cover"], "%.3f"),
-                   _f(m["flicker"]), _f(fs_m["flicker"]), _f(ratio, "%.2f"),
-                   _ok(g_frag), _ok(g_aa), _ok(g_cov), _ok(g_fl)))
+        rows = [("py", layers)]
+        if comp is not None and name in comp:
+            rows.append(("comp", comp[name]))
+        py_alpha = {spec.name: alphas for spec, alphas in layers}
+        for i in range(len(layers)):
+            for path, lay in rows:
+                if i >= len(lay):
+                    continue
+                spec, alphas = lay[i]
+                m = measure(alphas, shots)
+                contour = spec.kind == "contour"
+                if contour:
+                    g_frag = m["frag"] <= fs_m["frag"] + CONTOUR_SLACK
+                elif spec.kind in FEW_FRAGMENT_KINDS:
+                    g_frag = m["frag"] <= MAX_FRAGMENTS
+                else:
+                    g_frag = None
+                g_aa = None if np.isnan(m["aa"]) or np.isnan(fs_m["aa"]) else m["aa"] >= fs_m["aa"]
+                g_cov = (m["cover"] >= MIN_COVERAGE) if contour else None
+                ratio = (m["flicker"] / fs_m["flicker"]
+                         if not np.isnan(m["flicker"]) and fs_m["flicker"] > 0 else float("nan"))
+                g_fl = None if np.isnan(ratio) else ratio <= 1.0
+                g_dbl = (m["double"] <= MAX_DOUBLE) if contour and not np.isnan(m["double"]) else None
+                iou = float("nan")
+                if path == "comp" and spec.name in py_alpha:
+                    f1 = sorted(alphas)[0]
+                    iou = _iou(alphas[f1], py_alpha[spec.name][f1])
+                g_iou = None if np.isnan(iou) else iou >= MIN_IOU
+                verdicts.append((name, "%s %s" % (spec.name, path), g_frag, g_aa, g_cov, g_fl,
+                                 g_dbl, g_iou))
+                log("%-23s %-9s %-14s %-4s %6.2f | %4d %3d | %4s %4s | %5s %5s | %6s | %6s %6s %5s "
+                    "| %5s | %s %s %s %s %s %s"
+                    % (name[:23], spec.name[:9], spec.kind, path, 100 * m["ink"], m["frag"],
+                       fs_m["frag"], _f(m["aa"], "%.2f"), _f(fs_m["aa"], "%.2f"),
+                       _f(m["cover"] if contour else None, "%.3f"), _f(fs_m["cover"], "%.3f"),
+                       _f(m["double"] if contour else None, "%.4f"),
+                       _f(m["flicker"]), _f(fs_m["flicker"]), _f(ratio, "%.2f"), _f(iou, "%.3f"),
+                       _ok(g_frag), _ok(g_aa), _ok(g_cov), _ok(g_fl), _ok(g_dbl), _ok(g_iou)))
     render_s = np.median([t for *_x, t in shots.values()])
-    log("render (Cycles + Freestyle pass) %.1f s per frame; our layers per preset and frame: %s"
-        % (render_s, ", ".join("%s %.2f s" % (n, s) for n, s in seconds.items())))
+    log("render (Cycles + Freestyle pass) %.1f s per frame; Python stage layers per preset and "
+        "frame: %s" % (render_s, ", ".join("%s %.2f s" % (n, t) for n, t in seconds.items())))
+    if comp_seconds:
+        log("compositor path: Blender's render (Cycles and the compositor) per preset and frame, "
+            "one render per 3 layers: %s"
+            % ", ".join("%s %.1f s" % (n, t) for n, t in comp_seconds.items()))
     return verdicts
 
 
@@ -286,6 +419,9 @@ def main(argv=None):
                     help="photographs for the lines command (default: scikit-image's samples)")
     ap.add_argument("--no-photos", action="store_true", help="skip the photographs case")
     ap.add_argument("--verbose", action="store_true", help="show Blender's render log")
+    ap.add_argument("--compositor", action="store_true",
+                    help="also the compositor path: each preset set up and rendered by Blender "
+                         "(Blender 5.x; slow: one render per 3 layers, preset and frame)")
     args = ap.parse_args(argv)
     VERBOSE = args.verbose
     sizes = _machine.parse_sizes(args.sizes or ("960x720" if args.quick else "960x720,1920x1080"))
@@ -314,7 +450,15 @@ def main(argv=None):
                 log("warning: Freestyle drew no lines at %dx%d" % size)
             fs_m = measure(fs_alpha, shots)
             ours, seconds = our_layers(scene, shots)
-            summary += [(size,) + v for v in report(size, shots, ours, fs_m, seconds)]
+            comp = comp_s = None
+            if args.compositor:
+                from expressive_addon.blender.compositor import groups
+                if groups.lines_supported():
+                    comp, comp_s = compositor_layers(scene, size, frames, args.samples, tmp)
+                else:
+                    log("compositor path: skipped (Blender %s: compositor lines need 5.x)"
+                        % bpy.app.version_string)
+            summary += [(size,) + v for v in report(size, shots, ours, fs_m, seconds, comp, comp_s)]
             log("(%.0f s so far)" % (time.perf_counter() - t_start))
             del shots
 
@@ -355,8 +499,7 @@ def main(argv=None):
         % (sum(checks), len(checks), time.perf_counter() - t_start))
     missed = [row for row in summary if any(v is False for v in row[3:])]
     for row in missed:
-        what = [k for k, v in zip(("fragments", "AA share", "coverage", "flicker"), row[3:])
-                if v is False]
+        what = [k for k, v in zip(GOALS, row[3:]) if v is False]
         size = "%dx%d" % row[0] if isinstance(row[0], tuple) else row[0]
         log("  missed at %s: %s / %s: %s" % (size, row[1], row[2], ", ".join(what)))
 
