@@ -112,3 +112,26 @@ def raw_output(scene):
     scene.cycles.use_denoising = False
     if scene.world is not None:
         scene.world = None
+
+
+def cycles_sphere(size=(64, 48), samples=2, denoise=False, seed=1, world=(0.3, 0.3, 0.35)):
+    """A perspective camera on a lit sphere, rendered by Cycles on the CPU at
+    ``size`` and ``samples`` (no adaptive sampling), a plain grey-blue world,
+    the Standard view transform and the CPU compositor."""
+    from expressive_addon.blender import compat
+    sc = reset()
+    add_camera(sc, 'PERSP')
+    add_sphere(sc)
+    add_light(sc)
+    sc.render.engine = 'CYCLES'
+    sc.cycles.samples = samples
+    sc.cycles.use_adaptive_sampling = False
+    sc.cycles.use_denoising = denoise
+    sc.cycles.seed = seed
+    sc.render.resolution_x, sc.render.resolution_y = size
+    sc.render.resolution_percentage = 100
+    sc.world = bpy.data.worlds.new("World")
+    compat.ensure_node_tree(sc.world).nodes["Background"].inputs["Color"].default_value = tuple(world) + (1,)
+    sc.view_settings.view_transform = 'Standard'
+    sc.render.compositor_device = 'CPU'
+    return sc

@@ -10,7 +10,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import compositor_eval as ce  # noqa: E402
-from bpy_scenes import add_camera, add_light, add_sphere, reset  # noqa: E402
+from bpy_scenes import cycles_sphere  # noqa: E402
 from expressive_addon.blender import compat  # noqa: E402
 from expressive_addon.blender.compositor import setup  # noqa: E402
 from expressive_addon.blender.pipeline import presets  # noqa: E402
@@ -20,22 +20,7 @@ pytestmark = pytest.mark.usefixtures("registered")
 
 
 def _scene():
-    sc = reset()
-    add_camera(sc, 'PERSP')
-    add_sphere(sc)
-    add_light(sc)
-    sc.render.engine = 'CYCLES'
-    sc.cycles.samples = 2
-    sc.cycles.use_denoising = False
-    sc.cycles.seed = 3
-    sc.render.resolution_x, sc.render.resolution_y = 64, 48
-    sc.render.resolution_percentage = 100
-    world = bpy.data.worlds.new("World")
-    sc.world = world
-    compat.ensure_node_tree(world).nodes["Background"].inputs["Color"].default_value = (0.3, 0.3, 0.35, 1)
-    sc.view_settings.view_transform = 'Standard'
-    sc.render.compositor_device = 'CPU'
-    return sc
+    return cycles_sphere(samples=2, seed=3)
 
 
 def _mesh(sc):

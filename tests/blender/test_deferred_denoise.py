@@ -18,7 +18,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 import compositor_eval as ce  # noqa: E402
-from bpy_scenes import add_camera, add_light, add_sphere, reset  # noqa: E402
+from bpy_scenes import cycles_sphere  # noqa: E402
 from expressive_addon.blender import compat  # noqa: E402
 from expressive_addon.blender.compositor import setup  # noqa: E402
 
@@ -29,22 +29,7 @@ STYLES = [s for s in setup.PASS_STYLES if setup.deferred_supported(s)]
 
 
 def _scene(style, samples):
-    sc = reset()
-    add_camera(sc, 'PERSP')
-    add_sphere(sc)
-    add_light(sc)
-    sc.render.engine = 'CYCLES'
-    sc.cycles.samples = samples
-    sc.cycles.use_adaptive_sampling = False
-    sc.cycles.use_denoising = True
-    sc.cycles.seed = 1
-    sc.render.resolution_x, sc.render.resolution_y = 96, 72
-    sc.render.resolution_percentage = 100
-    world = bpy.data.worlds.new("World")
-    sc.world = world
-    compat.ensure_node_tree(world).nodes["Background"].inputs["Color"].default_value = (0.2, 0.2, 0.25, 1)
-    sc.view_settings.view_transform = 'Standard'
-    sc.render.compositor_device = 'CPU'
+    sc = cycles_sphere(size=(96, 72), samples=samples, denoise=True, world=(0.2, 0.2, 0.25))
     sc.expressive.deferred_style = style
     return sc
 
