@@ -103,6 +103,20 @@ class _Handler(http.server.SimpleHTTPRequestHandler):
         pass
 
 
+def page_problems(results, min_range=MIN_RANGE):
+    """Sentences for the images of a :func:`check_page` result that did not load,
+    could not be read back, or are blank (an RGB spread under ``min_range``)."""
+    problems = []
+    for r in results:
+        if not r["complete"] or r["width"] <= 0:
+            problems.append("%s did not load" % r["src"])
+        elif r["error"]:
+            problems.append("%s could not be read back: %s" % (r["src"], r["error"]))
+        elif r["range"] < min_range:
+            problems.append("%s is blank (RGB spread %d)" % (r["src"], r["range"]))
+    return problems
+
+
 def check_page(gallery_dir, profile_dir, timeout=120):
     """Load ``gallery_dir/index.html`` in headless Chromium; returns the per-image results."""
     chromium = find_chromium()
@@ -147,14 +161,7 @@ def test_contact_sheet_shows_every_image_in_chromium(tmp_path):
 
     shown = sorted(r["src"] for r in results)
     assert shown == pngs, "the page's <img> do not match the PNGs written: %s vs %s" % (shown, pngs)
-    problems = []
-    for r in results:
-        if not r["complete"] or r["width"] <= 0:
-            problems.append("%s did not load" % r["src"])
-        elif r["error"]:
-            problems.append("%s could not be read back: %s" % (r["src"], r["error"]))
-        elif r["range"] < MIN_RANGE:
-            problems.append("%s is blank (RGB spread %d)" % (r["src"], r["range"]))
+    problems = page_problems(results)
     assert not problems, "\n".join(problems)
 
 

@@ -119,14 +119,7 @@ def test_default_demo_renders_and_its_page_shows_every_image(tmp_path):
     sheet = _contact_sheet()          # the contact sheet's browser check, reused
     results = sheet.check_page(out, tmp_path / "chromium-profile")
     assert sorted(r["src"] for r in results) == sorted(it.file for it in items)
-    problems = []
-    for r in results:
-        if not r["complete"] or r["width"] <= 0:
-            problems.append("%s did not load" % r["src"])
-        elif r["error"]:
-            problems.append("%s could not be read back: %s" % (r["src"], r["error"]))
-        elif r["range"] < sheet.MIN_RANGE:
-            problems.append("%s is blank (RGB spread %d)" % (r["src"], r["range"]))
+    problems = sheet.page_problems(results)
     assert not problems, "\n".join(problems)
 
 
