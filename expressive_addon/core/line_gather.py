@@ -98,7 +98,8 @@ from .brushes import FILTER_WIDTH, band_coverage
 from .lines import Profiles
 
 __all__ = ["BAND", "CENTRE", "MAX_LEVELS", "MAX_PASSES", "chain_levels", "chain_reach",
-           "spread_passes", "on_line", "chain", "kept", "seeds", "spread", "ink"]
+           "spread_passes", "pencil_reach", "on_line", "chain", "kept", "seeds", "spread", "ink",
+           "pencil"]
 
 _F32 = np.float32
 
@@ -301,3 +302,32 @@ def ink(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_length=0
     rx, ry, h = seed
     cov = band_coverage(np.sqrt(rx * rx + ry * ry), size, filter_width)
     return (np.where(h > 0, cov, 0) * _F32(opacity)).astype(_F32), seed
+
+
+def pencil_reach(size, pencil_sigma):
+    """How far (px) from its skeleton a pencil line of brush ``size`` and
+    softness ``pencil_sigma`` draws: ``size / 2 + 2 pencil_sigma``."""
+    return 0.5 * float(size) + 2.0 * float(pencil_sigma)
+
+
+def pencil(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_length=0.0,
+           height_scale=1.0, pencil_sigma=1.0, opacity=1.0, levels=None, passes=None):
+    """``(alpha, seed)``: the pencil weight (eq. 8.1) the compositor draws for
+    a layer: the kept lines' seeds spread as for :func:`ink` over
+    :func:`pencil_reach`, and each pixel's cross-section weight
+    (:func:`brushes.profile_gathered`) at its distance to the nearest
+    skeleton point, with that line's height. ``passes`` defaults to
+    :func:`spread_passes` of twice the reach."""
+    from .brushes import profile_gathered
+    reach = pencil_reach(size, pencil_sigma)
+    keep = kept(profiles, threshold, strong, min_length, levels=levels)
+    seed = spread(seeds(profiles, keep), spread_passes(2 * reach) if passes is None else passes,
+                  reach)
+    rx, ry, h = seed
+    has = h > 0
+    near = Profiles(offset=np.sqrt(rx * rx + ry * ry).astype(_F32), height=h,
+                    curvature=np.where(has, _F32(-1), _F32(0)), step=np.ones_like(h),
+                    direction=np.zeros(h.shape + (2,), _F32), valid=has)
+    alpha = profile_gathered(near, "pencil", size, height_scale=height_scale,
+                             pencil_sigma=pencil_sigma, min_height=0.0, opacity=opacity)
+    return alpha, seed

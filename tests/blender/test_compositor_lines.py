@@ -116,8 +116,8 @@ def test_profiles_and_ink_match_numpy(kind, iterations, device):
     assert dc.max() < 1e-2 and np.percentile(dc, 99) < 1e-3
 
 
-def _mostly_within(err, tol=1e-2, share=0.005):
-    e = err[B]
+def _mostly_within(err, tol=1e-2, share=0.005, border=2):
+    e = err[(slice(border, -border),) * 2]
     return e.max() <= 1.0 and (e > tol).mean() <= share
 
 
@@ -170,26 +170,40 @@ def test_ramp_colour_follows_the_profile_height():
 
 @pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
 @pytest.mark.parametrize("mode", ["pencil", "airbrush"])
-def test_pencil_and_airbrush_are_profile_gathered(mode):
-    """Pencil and airbrush weights as brushes.profile_gathered (eq. 8.1 gathered
-    from the pixel's own profile). Pencil is close to the splatting renderer
-    (mean difference 0.16 where either draws); the airbrush's spread is cut
-    where the profiles end (k px from the skeleton), so it lies inside the
-    splat's."""
+def test_pencil_and_airbrush_are_gathered(mode):
+    """Pencil weights as line_gather.pencil (eq. 8.1's cross-section weight at
+    the distance to the nearest kept skeleton point, with that line's
+    height), airbrush weights as brushes.profile_gathered of the pixel's own
+    profile, on the kept lines. Pencil is close to the splatting renderer
+    (mean difference under 0.2 where either draws); the airbrush's spread is
+    cut where the profiles end (k px from the skeleton), so it lies inside
+    the splat's."""
     n, depth, img = _scene_maps()
     desc, p = _reference("ridge", n, depth, img, 0, 4)
     hs = float(np.percentile(p.height[p.valid], 90))
+    width = 2 * line_gather.pencil_reach(3.0, 1.2) if mode == "pencil" else 3.0
     res = ce.evaluate(groups.LINES, {"Depth": depth, "Image": img, "Silhouette": desc.silhouette,
                                      "k1": desc.k1, "Direction 1": np.dstack([desc.dir1, np.zeros((H, W), np.float32)]),
                                      "Valid": desc.valid.astype(np.float32)},
                       ["Layer.A"], size=(W, H), camera=True,
-                      params=groups.lines_params("ridge", 4, 0, "fixed", mode),
-                      values={"Size": 3.0, "Height Scale": hs, "Softness": 1.2, "Sigma Scale": 0.15})
+                      params=groups.lines_params("ridge", 4, 0, "fixed", mode, size=width),
+                      values={"Size": 3.0, "Height Scale": hs, "Softness": 1.2, "Sigma Scale": 0.15,
+                              "Minimum Length": 8.0, "Reference Height": float(H)})
     kw = dict(height_scale=hs, pencil_sigma=1.2, sigma_scale=0.15)
-    keep = line_gather.kept(p, 0.0, 0.0, 0.0, levels=line_gather.chain_levels(8.0))
-    ref = brushes.profile_gathered(p, mode, 3.0, **kw) * keep
+    keep = line_gather.kept(p, 0.0, 0.0, 8.0)
+    if mode == "pencil":
+        ref, _seed = line_gather.pencil(p, 3.0, min_length=8.0, height_scale=hs, pencil_sigma=1.2)
+    else:
+        ref = brushes.profile_gathered(p, mode, 3.0, **kw) * keep
     assert ref.max() > 0.5
-    assert _mostly_within(np.abs(res["Layer.A"] - ref))
+    # the frame's edge differs (see the module doc); a pencil line spreads that difference
+    # as far as it reaches (4 px), so its border is that much wider; and where two seeds are
+    # about as near, float rounding may pick the other line, whose height sets the weight
+    if mode == "pencil":
+        border = 2 + int(np.ceil(line_gather.pencil_reach(3.0, 1.2)))
+        assert _mostly_within(np.abs(res["Layer.A"] - ref), share=0.01, border=border)
+    else:
+        assert _mostly_within(np.abs(res["Layer.A"] - ref))
     import dataclasses
     splat = brushes.render(dataclasses.replace(p, valid=p.valid & keep), mode, size=3.0, **kw)[..., 3]
     if mode == "pencil":

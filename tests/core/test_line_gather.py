@@ -164,3 +164,20 @@ def test_double_lines_measure():
     assert line_metrics.double_lines(one, depth) == 0.0
     assert line_metrics.double_lines(two, depth) > 0.9
     assert np.isnan(line_metrics.double_lines(one, np.full((H, W), np.inf)))
+
+
+def test_pencil_reaches_past_the_profiles_with_its_own_weights():
+    """A pencil line's weight (eq. 8.1 across the line) where the line's own
+    profiles end (1.5 px here) comes from the nearest skeleton point: along
+    the middle of the segment it equals profile_gathered of profiles that
+    reach everywhere."""
+    size, sigma = 3.0, 1.0
+    short = _segment(row=20.3, reach=1.5)
+    wide = _segment(row=20.3, reach=10.0)
+    alpha, _ = lg.pencil(short, size, strong=0.5, height_scale=1.0, pencil_sigma=sigma)
+    ref = brushes.profile_gathered(wide, "pencil", size, height_scale=1.0, pencil_sigma=sigma)
+    mid = (slice(14, 27), slice(26, 34))
+    assert np.abs(alpha - ref)[mid].max() < 1e-5
+    assert alpha[23, 30] > 0.05 and not short.valid[23, 30]      # past the profiles
+    assert brushes.profile_gathered(short, "pencil", size, height_scale=1.0,
+                                    pencil_sigma=sigma)[23, 30] == 0

@@ -78,7 +78,8 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=Non
     of its height field (run as the multiscale plan of ``core.multiscale``
     for a frame of ``shape`` (H, W); ridges and valleys take the
     descriptor's), and the gathers of ``core.line_gather`` for a layer of
-    ``min_length`` and brush ``size`` px at that frame size: the pointer-
+    ``min_length`` px whose lines reach ``size`` px across (the brush, or a
+    pencil's ``2 line_gather.pencil_reach``) at that frame size: the pointer-
     jumping levels that follow its lines and the ink's spreading passes."""
     if mode not in MODES:
         raise ValueError("mode must be one of %s; got %r" % (", ".join(MODES), mode))
@@ -103,7 +104,7 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=Non
         "pyramid": pyramid_params(multiscale.plan(steps, shape=shape)), "shape": shape,
         "sobel_compat": 0 if compat.IS_5 else 1,
         "chain_levels": levels, "chain_reach": line_gather.chain_reach(levels),
-        "spread_passes": line_gather.spread_passes(size) if mode == "ink" else 0,
+        "spread_passes": line_gather.spread_passes(size) if mode in ("ink", "pencil") else 0,
     }
 
 

@@ -234,9 +234,9 @@ def layer_limits(layer):
     """What the compositor group of ``layer`` draws differently from the
     Python stage (the Python stage stays the reference)."""
     out = []
-    if layer.mode != 'ink':
-        out.append("%s weights are gathered from each pixel's own profile (no round line ends)"
-                   % layer.mode.title())
+    if layer.mode == 'airbrush':
+        out.append("Airbrush weights are gathered from each pixel's own profile (no round line "
+                   "ends)")
     if layer.footprint != 'disk':
         out.append("the %s footprint is drawn as a round brush" % layer.footprint.lower())
     if layer.min_length > line_gather.chain_reach(line_gather.MAX_LEVELS):
@@ -295,6 +295,14 @@ def _linear(c):
     return [((v / 12.92) if v <= 0.04045 else ((v + 0.055) / 1.055) ** 2.4) for v in c]
 
 
+def _line_width(layer):
+    """How wide (px at 100 %) a layer's lines reach across: the brush, or a
+    pencil's ``2 line_gather.pencil_reach``."""
+    if layer.mode == 'pencil':
+        return 2.0 * line_gather.pencil_reach(layer.size, layer.pencil_sigma)
+    return float(layer.size)
+
+
 def layer_values(scene, layer):
     """(build params, {input: value}) of one line layer's node."""
     spec = layer.to_spec()
@@ -304,7 +312,7 @@ def layer_values(scene, layer):
     ratio = h / float(_height_100(scene))
     params = groups.lines_params(layer.kind, layer.samples, steps, colour, layer.mode, (h, W),
                                  min_length=float(layer.min_length) * ratio,
-                                 size=float(layer.size) * max(1.0, ratio))
+                                 size=_line_width(layer) * max(1.0, ratio))
     ref = spec.reference_height
     values = {"Iterations": float(params["steps"]), "Reference Height": float(h),
               "Threshold": float(spec.threshold) * ref,
@@ -796,7 +804,7 @@ def _sync(scene, tree, out, rl):
             _use_group(tree, node, groups.ensure_lines_group(
                 params["kind"], params["samples"], params["steps"], params["colour"], params["mode"],
                 params["shape"], min_length=float(layer.min_length) * ratio,
-                size=float(layer.size) * max(1.0, ratio)))
+                size=_line_width(layer) * max(1.0, ratio)))
         node.label = "Expressive Lines: %s" % layer.name
         node.location = (out.location.x - 260 * (len(layers) - i) - 40, out.location.y - 500)
         _set_inputs(node, values, layer_drivers(scene, layer, i), scene)
