@@ -806,9 +806,10 @@ def profile_ink(profiles: Profiles, size=3.0, *, threshold=0.0, opacity=1.0,
     skeleton that :func:`render`'s ink (the union of round brushes on the
     skeleton points) draws; it differs at line ends (no round caps) and
     where lines meet, and draws only where profiles reach (``size`` up to
-    about 2 k px). It is what the compositor's "Expressive Lines
-    (Compositor)" group computes, since a compositor can gather but not
-    scatter; this function is its reference."""
+    about 2 k px). The compositor's "Expressive Lines (Compositor)" group
+    drew this until it gained the gather forms of hysteresis and stamping
+    (:func:`core.line_gather.ink`, its reference now); it stays as the plain
+    per-pixel form they are measured against."""
     if not (np.isfinite(size) and size > 0):
         raise ValueError(f"size must be finite and > 0; got {size!r}")
     ok = np.asarray(profiles.valid, bool) & (np.abs(profiles.curvature) >= min_curvature)
@@ -832,9 +833,12 @@ def profile_gathered(profiles: Profiles, mode="pencil", size=3.0, *, height_scal
     sqrt(|p''|) clipped to [0.5, sigma_max]) at distance t from it: the
     cross-section's pixels, one per pixel of line. Evaluated by the midpoint
     rule on ``taps`` points across the brush, then tone mapped (min(1, I)),
-    times ``opacity``. It is what the compositor's lines group computes for
-    these modes (a compositor gathers; :func:`render` scatters); along a
-    line the two agree up to the pixel sampling of the sum."""
+    times ``opacity``. The compositor's lines group computes it for the
+    airbrush on the kept lines (:func:`core.line_gather.kept`), and for the
+    pencil at the distance to the nearest kept skeleton point
+    (:func:`core.line_gather.pencil`); a compositor gathers where
+    :func:`render` scatters, and along a line the two agree up to the pixel
+    sampling of the sum."""
     if mode not in ("pencil", "airbrush"):
         raise ValueError(f"mode must be 'pencil' or 'airbrush'; got {mode!r}")
     if not (np.isfinite(size) and size > 0):

@@ -17,7 +17,8 @@ DESCRIPTOR = "Expressive Descriptor (Compositor)"
 LINES = "Expressive Lines (Compositor)"
 #: Line kinds the compositor draws (all of table 7.1).
 KINDS = core_lines.KINDS
-#: Brush weights the compositor draws (see core.brushes.profile_ink, profile_gathered).
+#: Brush weights the compositor draws (see core.line_gather.ink, pencil, and
+#: core.brushes.profile_gathered for the airbrush).
 MODES = ("ink", "pencil", "airbrush")
 #: Where a line's colour comes from.
 COLOURS = ("fixed", "render", "ramp")
