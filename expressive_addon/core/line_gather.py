@@ -13,8 +13,9 @@ Python stage keeps its exact forms.
 enough (``height > threshold``), curved enough, and its skeleton point is
 less than ``band`` (1) px away, as in :func:`lines.hysteresis`: these are
 the pixels the line passes through. A pixel further from its skeleton is
-*confirmed* only when the pixel nearest to its skeleton point is on. A profile whose maximum no pixel sits on is noise:
-on a scanned surface near a silhouette, the weak depth-gradient bumps give
+*confirmed* only when the pixel nearest to its skeleton point is on. A
+profile whose maximum no pixel sits on is noise: on a scanned surface near
+a silhouette, the weak depth-gradient bumps give
 maxima that move by a pixel or more from one pixel to the next, which the
 per-pixel ink drew as a thin second line along the contour.
 

@@ -53,6 +53,7 @@ def uses_deferred(scene, preset, form='AUTO'):
         return False
     return form == 'DEFERRED' or compositing.is_set_up(scene)
 
+
 def adopt_styles(scene):
     """Move the screen-space material styles of ``scene``'s meshes (a preset
     applied before Set Up Expressive Compositing, or Add Expressive Material)
@@ -62,12 +63,13 @@ def adopt_styles(scene):
     A style with a deferred form on this Blender becomes the scene's Deferred
     Style (with its settings, and the material's own values of the inputs both
     forms have where they differ from the style group's defaults, as
-    :func:`apply` sets a preset's ``style_inputs``) when the scene has none yet, or when it is already that style;
-    the object's original materials are then put back (as Restore Original
-    Materials does). A second, different style, and styles without a deferred
-    form (Light Warping, the Phong and lit-sphere radiance scaling), are left
-    as they are; :func:`left_styles` says why. Returns ``[(object name, style
-    id)]`` moved."""
+    :func:`apply` sets a preset's ``style_inputs``) when the scene has none
+    yet, or when it is already that style; the object's original materials
+    are then put back (as Restore Original Materials does). A second,
+    different style, and styles without a deferred form (Light Warping, the
+    Phong and lit-sphere radiance scaling), are left as they are;
+    :func:`left_styles` says why. Returns ``[(object name, style id)]``
+    moved."""
     st = scene.expressive
     chosen = None if st.deferred_style == 'NONE' else st.deferred_style
     chosen_style = None
