@@ -245,12 +245,11 @@ def silhouette_coverage(alpha, depth, radius=COVERAGE_RADIUS, step=OUTLINE_STEP,
 def double_lines(alpha, depth, reach=4.0, step=0.5, threshold=LINE_THRESHOLD):
     """Share of the :func:`outline` pixels whose cross-section has two
     separate lines: ``alpha`` read bilinearly every ``step`` px along the
-    depth gradient (Sobel of the depth, the background replaced by a plane
-    at twice the farthest depth plus 1, as the contour line type does), from
-    ``-reach`` to ``+reach`` px, goes above ``threshold`` more than once.
-    One line across each silhouette gives 0. NaN when the depth has no
-    outline."""
-    from .lines import _sobel_xy
+    direction of the contour line type (``lines.features("contour")``: the
+    depth gradient, the background replaced by a far plane), from ``-reach``
+    to ``+reach`` px, goes above ``threshold`` more than once. One line
+    across each silhouette gives 0. NaN when the depth has no outline."""
+    from .lines import features
     a = _alpha(alpha)
     d, valid = _valid_depth(depth)
     if a.shape != d.shape:
@@ -258,13 +257,11 @@ def double_lines(alpha, depth, reach=4.0, step=0.5, threshold=LINE_THRESHOLD):
     ol = outline(depth)
     if not valid.any() or not ol.any():
         return float("nan")
-    far = 2.0 * float(d[valid].max()) + 1.0
-    gx, gy = _sobel_xy(np.where(valid, d, far).astype(_F32))
-    n = np.hypot(gx, gy)
-    r, c = np.nonzero(ol & (n > 0))
+    _h, theta = features("contour", depth=np.where(valid, d, np.inf).astype(_F32))
+    r, c = np.nonzero(ol & np.any(theta != 0, axis=2))
     if r.size == 0:
         return float("nan")
-    ux, uy = gx[r, c] / n[r, c], gy[r, c] / n[r, c]
+    ux, uy = theta[r, c, 0], theta[r, c, 1]
     above = np.stack([bilinear(a, r - t * uy, c + t * ux) > threshold
                       for t in np.arange(-reach, reach + 1e-6, step, dtype=_F32)], axis=1)
     runs = above[:, 0].astype(int) + (above[:, 1:] & ~above[:, :-1]).sum(axis=1)
