@@ -113,10 +113,15 @@ def ensure_descriptor_group(iterations, shape=None):
     return node_builder.ensure_group(DESCRIPTOR, params=descriptor_params(iterations, shape))
 
 
-def ensure_lines_group(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=None, *,
-                       min_length=8.0, size=3.0):
+def lines_group(params):
+    """The lines group built with ``params`` (:func:`lines_params`)."""
     if not lines_supported():
         raise RuntimeError("the compositor lines need Blender 5.x (4.5's compositor has no bilinear "
                            "displacement); on %s use the Python lines stage" % bpy.app.version_string)
-    return node_builder.ensure_group(LINES, params=lines_params(kind, samples, steps, colour, mode, shape,
-                                                                min_length=min_length, size=size))
+    return node_builder.ensure_group(LINES, params=params)
+
+
+def ensure_lines_group(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=None, *,
+                       min_length=8.0, size=3.0):
+    return lines_group(lines_params(kind, samples, steps, colour, mode, shape,
+                                    min_length=min_length, size=size))

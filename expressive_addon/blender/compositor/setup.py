@@ -307,9 +307,9 @@ def layer_values(scene, layer):
     """(build params, {input: value}) of one line layer's node."""
     spec = layer.to_spec()
     W, h = _build_size(scene)
-    steps = spec.effective_iterations(h, h / float(_height_100(scene)))
-    colour = {'RENDER': "render", 'RAMP': "ramp"}.get(layer.color_source, "fixed")
     ratio = h / float(_height_100(scene))
+    steps = spec.effective_iterations(h, ratio)
+    colour = {'RENDER': "render", 'RAMP': "ramp"}.get(layer.color_source, "fixed")
     params = groups.lines_params(layer.kind, layer.samples, steps, colour, layer.mode, (h, W),
                                  min_length=float(layer.min_length) * ratio,
                                  size=_line_width(layer) * max(1.0, ratio))
@@ -800,11 +800,7 @@ def _sync(scene, tree, out, rl):
         node["expressive_layer"] = i
         params, values = layer_values(scene, layer)
         if node.node_tree is None or _params_of(node.node_tree) != params:
-            ratio = _build_size(scene)[1] / float(_height_100(scene))
-            _use_group(tree, node, groups.ensure_lines_group(
-                params["kind"], params["samples"], params["steps"], params["colour"], params["mode"],
-                params["shape"], min_length=float(layer.min_length) * ratio,
-                size=_line_width(layer) * max(1.0, ratio)))
+            _use_group(tree, node, groups.lines_group(params))
         node.label = "Expressive Lines: %s" % layer.name
         node.location = (out.location.x - 260 * (len(layers) - i) - 40, out.location.y - 500)
         _set_inputs(node, values, layer_drivers(scene, layer, i), scene)
