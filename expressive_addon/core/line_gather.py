@@ -95,7 +95,7 @@ import math
 
 import numpy as np
 
-from .brushes import FILTER_WIDTH, band_coverage
+from .brushes import FILTER_WIDTH, band_coverage, profile_gathered
 from .lines import Profiles
 
 __all__ = ["BAND", "CENTRE", "MAX_LEVELS", "MAX_PASSES", "chain_levels", "chain_reach",
@@ -287,6 +287,12 @@ def spread(seed, passes, radius):
     return cur
 
 
+def _spread_kept(profiles, threshold, strong, min_length, levels, passes, radius):
+    """The kept lines' seeds after ``passes`` spreading passes of ``radius``."""
+    keep = kept(profiles, threshold, strong, min_length, levels=levels)
+    return spread(seeds(profiles, keep), passes, radius)
+
+
 def ink(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_length=0.0,
         opacity=1.0, levels=None, passes=None, filter_width=FILTER_WIDTH):
     """``(alpha, seed)``: the ink alpha (H, W) float32 the compositor draws
@@ -297,9 +303,8 @@ def ink(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_length=0
     :func:`spread_passes` of ``size``."""
     if not (np.isfinite(size) and size > 0):
         raise ValueError(f"size must be finite and > 0; got {size!r}")
-    keep = kept(profiles, threshold, strong, min_length, levels=levels)
-    radius = 0.5 * float(size)
-    seed = spread(seeds(profiles, keep), spread_passes(size) if passes is None else passes, radius)
+    seed = _spread_kept(profiles, threshold, strong, min_length, levels,
+                        spread_passes(size) if passes is None else passes, 0.5 * float(size))
     rx, ry, h = seed
     cov = band_coverage(np.sqrt(rx * rx + ry * ry), size, filter_width)
     return (np.where(h > 0, cov, 0) * _F32(opacity)).astype(_F32), seed
@@ -319,11 +324,9 @@ def pencil(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_lengt
     (:func:`brushes.profile_gathered`) at its distance to the nearest
     skeleton point, with that line's height. ``passes`` defaults to
     :func:`spread_passes` of twice the reach."""
-    from .brushes import profile_gathered
     reach = pencil_reach(size, pencil_sigma)
-    keep = kept(profiles, threshold, strong, min_length, levels=levels)
-    seed = spread(seeds(profiles, keep), spread_passes(2 * reach) if passes is None else passes,
-                  reach)
+    seed = _spread_kept(profiles, threshold, strong, min_length, levels,
+                        spread_passes(2 * reach) if passes is None else passes, reach)
     rx, ry, h = seed
     has = h > 0
     near = Profiles(offset=np.sqrt(rx * rx + ry * ry).astype(_F32), height=h,
