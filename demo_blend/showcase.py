@@ -226,8 +226,8 @@ def _scan_scene(ctx):
     r.use_stamp = False
     scene.cycles.samples, scene.cycles.device = int(ctx.samples), 'CPU'
     scene.cycles.use_adaptive_sampling = False
-    # OpenImageDenoise would add about 10 s a frame on 2 cores; the rock is clean at 16
-    # samples without it (and the light passes the deferred styles read are never denoised)
+    # OpenImageDenoise would add about 10 s a frame on 2 cores (and Denoise nodes on the
+    # light passes a deferred style reads); the rock is clean at 16 samples without it
     scene.cycles.use_denoising = False
     scene.frame_set(1)
     return scene
@@ -267,8 +267,7 @@ def produce_scan_compositor(items, ctx, done):
             if setup.is_set_up(scene):
                 setup.remove(scene)
             setup.setup(scene)
-            presets.apply(scene, presets.load(shipped[name]), form='DEFERRED')
-            setup.setup(scene)
+            presets.apply(scene, presets.load(shipped[name]), form='DEFERRED')   # syncs the nodes
             done(_blender_render(scene, os.path.join(ctx.out, item.file)))
         setup.remove(scene)
     finally:
