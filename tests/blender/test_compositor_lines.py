@@ -122,11 +122,12 @@ def _mostly_within(err, tol=1e-2, share=0.005, border=2):
 
 
 @pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
-def test_ink_layer_is_gathered_ink_and_lays_over_the_image():
+@pytest.mark.parametrize("device", ['CPU', 'GPU'])     # 'GPU': what the viewport compositor runs
+def test_ink_layer_is_gathered_ink_and_lays_over_the_image(device):
     n, depth, img = _scene_maps()
     desc, p = _reference("contour", n, depth, img, 0, 4)
     res = ce.evaluate(groups.LINES, {"Depth": depth, "Image": img, "Silhouette": desc.silhouette}, ["Layer.A", "Layer.R", "Image.G"],
-                      size=(W, H), camera=True, params=groups.lines_params("contour", 4, 0),
+                      size=(W, H), camera=True, device=device, params=groups.lines_params("contour", 4, 0),
                       values={"Size": 2.5, "Threshold": 0.0005, "Colour": [1.0, 0.0, 0.0, 1.0],
                               "Opacity": 0.8, "Minimum Length": 8.0, "Reference Height": float(H)})
     ref, _seed = line_gather.ink(p, 2.5, threshold=0.0005, opacity=0.8, min_length=8.0)
