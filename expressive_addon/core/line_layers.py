@@ -202,7 +202,13 @@ class FrameInputs:
 
     normal      (H, W, 3) camera-space unit normals
     depth       (H, W) view-axis distance, inf / NaN / <= 0 on background
-    luminance   (H, W) or (H, W, C) for luminance edges (display-referred)
+    luminance   (H, W) or (H, W, C) for luminance edges: display-encoded values in
+                [0, 1], averaged over the channels. From a render (the Blender
+                stage, the ``lines`` command on EXR passes) it is the scene-linear
+                colour through the fixed sRGB transfer (``colour.srgb_encode``),
+                whatever the view transform, as the compositor's lines group
+                computes it: the same lines under Standard, AgX or Filmic. Plain
+                images (PNG, JPEG) are used as they are.
     color       (H, W, 3) display-referred render, for colour from the render
                 and the RENDER background
     descriptor  a :class:`core.descriptor.Descriptor`, or a callable returning

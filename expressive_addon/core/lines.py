@@ -111,6 +111,24 @@ class Profiles:
 # feature fields (table 7.1)
 
 
+def display_luminance(rgb):
+    """The luminance that luminance edges read from a scene-linear render
+    (H, W, C >= 3): each of R, G, B clipped to [0, 1] and display-encoded
+    with the fixed sRGB transfer (12.92 x up to 0.0031308, else 1.055
+    x^(1/2.4) - 0.055), then their mean; (H, W) float32. It is the one
+    definition of both paths: the Python lines stage (and the ``lines``
+    command on EXR passes) and the compositor's lines group, which computes
+    it in Math nodes. The scene's view transform (Standard, AgX, Filmic) is
+    not applied: a compositor group cannot read it, and the lines then do
+    not change with it. Heights of luminance edges (``height_scale``) are in
+    these units: a step from black to white is 1."""
+    a = np.clip(np.nan_to_num(np.asarray(rgb, _F32)[..., :3]), 0, 1)
+    enc = np.where(a <= _F32(0.0031308), _F32(12.92) * a,
+                   _F32(1.055) * np.power(a, _F32(1 / 2.4)) - _F32(0.055))
+    return enc.mean(axis=2, dtype=_F32).astype(_F32)
+
+
+
 def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
              iterations=0, eps=0.01, step=0.25, workers=None, method="multiscale"):
     """Height and direction fields (h, theta) of one line type (table 7.1).
@@ -126,7 +144,9 @@ def features(kind, *, normal=None, depth=None, luminance=None, descriptor=None,
                          (H, W, 3) camera space; ``depth`` optional, marks
                          background).
         'luminance_edge' Sobel of luminance = mean of RGB (``luminance``
-                         (H, W) or (H, W, C)); works on plain video.
+                         (H, W) or (H, W, C), display-encoded: from a
+                         render, :func:`display_luminance`); works on plain
+                         video.
         'ridge'          h = k_max = k1, theta = dir1 (``descriptor``).
         'valley'         h = -k_min = -k2, theta = dir2 (``descriptor``).
         'inflection'     h = |g_H|, g_H = Sobel of the descriptor's mean

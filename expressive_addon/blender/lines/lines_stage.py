@@ -31,6 +31,7 @@ import numpy as np
 from ...core import brushes
 from ...core import camera as core_camera
 from ...core import line_layers
+from ...core import lines as core_lines
 from ...core.line_layers import FrameInputs, LayerSpec
 from ..shading import colour
 from .. import compat
@@ -166,6 +167,9 @@ def frame_inputs(p, settings, warnings=None, descriptor=None, matrices=None):
     ``matrices``: :func:`object_matrices` of the frame, for noise fixed on the objects
     (else it is fixed in world space)."""
     display = colour.to_display(p.beauty[..., :3], settings.view, warnings)
+    # luminance edges read the render through the fixed sRGB transfer, whatever the view
+    # transform, as the compositor's lines group does (core.lines.display_luminance)
+    luminance = core_lines.display_luminance(p.beauty[..., :3])
     cam = p.camera
     try:
         anchor = core_camera.unproject(p.depth, cam.projection, cam.projection_matrix,
@@ -176,7 +180,7 @@ def frame_inputs(p, settings, warnings=None, descriptor=None, matrices=None):
     if descriptor is None:
         def descriptor():
             return descriptor_frames.compute(p, settings.descriptor, backend='NUMPY')
-    return FrameInputs(normal=p.normal, depth=p.depth, luminance=display, color=display,
+    return FrameInputs(normal=p.normal, depth=p.depth, luminance=luminance, color=display,
                        descriptor=descriptor, anchor=anchor, pixel_scale=settings.pixel_scale)
 
 
