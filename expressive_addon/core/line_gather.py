@@ -10,9 +10,15 @@ as gathers; it is the NumPy reference the group is tested against, and the
 Python stage keeps its exact forms.
 
 **On the line.** A pixel is *on* its line when its profile is valid, high
-enough (``height > threshold``), curved enough, and its skeleton point is
-less than ``band`` (1) px away, as in :func:`lines.hysteresis`: these are
-the pixels the line passes through. A pixel further from its skeleton is
+enough (``height > threshold``) and its skeleton point is less than
+``band`` (1) px away, as in :func:`lines.hysteresis`: these are the pixels
+the line passes through. Whether its profile is curved enough
+(``|curvature| >= min_curvature``) decides only whether the pixel may draw,
+as the Python stage's brush weights decide it: a line is followed and
+measured through its flatter pixels too (on the scan demo's Pencil sketch
+valleys, at 1.2 % of the frame height, 46 % of the kept pixels are under
+the curvature floor; requiring it on the line cut those lines into pieces
+too short and too weak to be kept). A pixel further from its skeleton is
 *confirmed* only when the pixel nearest to its skeleton point is on. A
 profile whose maximum no pixel sits on is noise: on a scanned surface near
 a silhouette, the weak depth-gradient bumps give
@@ -134,11 +140,13 @@ def _planes(profiles):
 def on_line(profiles: Profiles, threshold=0.0, *, band=BAND, min_curvature=1e-4):
     """``(ok, on)`` bool (H, W): ``ok`` where a profile may draw (valid,
     ``height > threshold``, ``|curvature| >= min_curvature``), ``on`` where
-    it also has its skeleton closer than ``band`` px."""
+    it is valid, ``height > threshold`` and has its skeleton closer than
+    ``band`` px, curved enough or not (the pixels :func:`lines.hysteresis`
+    follows)."""
     off = np.asarray(profiles.offset, _F32)
-    ok = (np.asarray(profiles.valid, bool) & (np.abs(profiles.curvature) >= min_curvature)
-          & (np.asarray(profiles.height) > _F32(threshold)))
-    return ok, ok & (np.abs(off) < _F32(band))
+    high = np.asarray(profiles.valid, bool) & (np.asarray(profiles.height) > _F32(threshold))
+    ok = high & (np.abs(profiles.curvature) >= min_curvature)
+    return ok, high & (np.abs(off) < _F32(band))
 
 
 def _round(x):

@@ -66,8 +66,9 @@ def _reference(kind, n, depth, img, iterations, samples):
         h = h / np.float32(line_layers.contour_depth_scale(dinf))
     elif kind == "surface_edge":
         h, th = lines.features(kind, normal=n, depth=dinf, iterations=iterations)
-    elif kind == "luminance_edge":
-        h, th = lines.features(kind, luminance=img[..., :3], iterations=iterations)
+    elif kind == "luminance_edge":     # the render's display-encoded luminance, as the stage reads it
+        h, th = lines.features(kind, luminance=lines.display_luminance(img),
+                               iterations=iterations)
     else:
         h, th = lines.features(kind, descriptor=desc, iterations=iterations)
     gam = lines.singularity(th, depth=dinf)
@@ -238,6 +239,69 @@ def test_interruptions_and_paper_follow_the_surface():
     ratio = broken[ink] / plain[ink]
     assert (ratio < 0.4).mean() > 0.1 and (ratio > 0.6).mean() > 0.1
     assert np.all(broken <= plain + 1e-6)
+
+
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
+def test_luminance_is_display_encoded_as_the_python_stage_reads_it():
+    """The group's luminance edges are those of lines.display_luminance (the
+    sRGB-encoded channels' mean), not of the scene-linear mean: a step from
+    0.02 to 0.2 in linear light (0.15 to 0.48 encoded) has the encoded
+    height. Before, the group read the linear values (a third of that height
+    here; on the scan demo the Watercolour Wash layer drew 0.09 of the Python
+    stage's pixels, issue 19)."""
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    lin = np.where(xx < W // 2, 0.02, 0.2).astype(np.float32)
+    img = np.dstack([lin, lin * 0.5, lin, np.ones_like(lin)])
+    depth = np.full((H, W), 10.0, np.float32)
+    res = ce.evaluate(groups.LINES, {"Depth": depth, "Image": img}, ["Height", "Profile Valid"],
+                      size=(W, H), camera=True, params=groups.lines_params("luminance_edge", 4, 0),
+                      values={"Iterations": 0.0})
+    h, th = lines.features("luminance_edge", luminance=lines.display_luminance(img))
+    p = lines.extract_profiles(h, th, lines.singularity(th), samples=4)
+    both = (res["Profile Valid"] > 0.5) & p.valid
+    assert both[B].sum() >= 2 * (H - 4)          # the two pixels either side of the step
+    assert np.abs(res["Height"] - p.height)[both].max() < 1e-3 * p.height.max()
+    hl, _ = lines.features("luminance_edge", luminance=img[..., :3])
+    assert hl.max() < 0.5 * h.max()            # the linear reading: the old, weaker edge
+
+
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
+def test_paper_scales_the_pencil_sum_before_it_saturates():
+    """As in the Python stage (brushes.render: interruptions scale each
+    brush's weight, paper the summed image, before the tone map), the
+    group's paper and interruptions scale the pencil's sum before min(1, .):
+    the core of a strong line, whose sum is many times 1, stays opaque under
+    paper grain; a weak line's fringe is scaled. Before, they scaled the
+    clipped alpha, so a saturated line was greyed by the grain (the scan
+    demo's Pencil sketch layers drew fewer opaque pixels than the Python
+    stage, issue 19)."""
+    n, depth, img = _scene_maps()
+    desc, p = _reference("ridge", n, depth, img, 0, 4)
+    hs = float(np.percentile(p.height[p.valid], 5))         # a strong line: sums far over 1
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    pos = np.dstack([xx * 0.05, -yy * 0.05, depth * 0.01]).astype(np.float32)
+    base = {"Depth": depth, "Image": img, "Silhouette": desc.silhouette, "Position": pos,
+            "k1": desc.k1, "Direction 1": np.dstack([desc.dir1, np.zeros((H, W), np.float32)]),
+            "Valid": desc.valid.astype(np.float32)}
+    vals = {"Size": 3.0, "Height Scale": hs, "Softness": 1.0, "Minimum Length": 0.0,
+            "Noise Scale": 0.3, "Reference Height": float(H)}
+    params = groups.lines_params("ridge", 4, 0, "fixed", "pencil", size=2 * line_gather.pencil_reach(3.0, 1.0),
+                                 min_length=0.0)
+    plain = ce.evaluate(groups.LINES, base, ["Layer.A"], size=(W, H), camera=True, params=params,
+                        values=vals)["Layer.A"]
+    paper = ce.evaluate(groups.LINES, base, ["Layer.A"], size=(W, H), camera=True, params=params,
+                        values=dict(vals, Paper=0.5))["Layer.A"]
+    core = plain[B] > 0.999
+    assert core.sum() > 20
+    assert (paper[B][core] > 0.999).mean() > 0.9
+    assert np.all(paper <= plain + 1e-6)
+    assert (paper[B][(plain[B] > 0.05) & (plain[B] < 0.3)] < plain[B][(plain[B] > 0.05) & (plain[B] < 0.3)] - 1e-3).any()
+    # the Python stage does the same on these profiles
+    splat = brushes.render(p, "pencil", size=3.0, height_scale=hs, pencil_sigma=1.0)[..., 3]
+    grain = brushes.render(p, "pencil", size=3.0, height_scale=hs, pencil_sigma=1.0, paper=0.5,
+                           anchor=pos, noise_scale=0.3)[..., 3]
+    sat = splat[B] > 0.999
+    assert sat.sum() > 20 and (grain[B][sat] > 0.999).mean() > 0.9
 
 
 @pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")

@@ -181,3 +181,26 @@ def test_pencil_reaches_past_the_profiles_with_its_own_weights():
     assert alpha[23, 30] > 0.05 and not short.valid[23, 30]      # past the profiles
     assert brushes.profile_gathered(short, "pencil", size, height_scale=1.0,
                                     pencil_sigma=sigma)[23, 30] == 0
+
+
+def test_flat_pixels_carry_the_line_but_do_not_draw():
+    """A pixel on the line whose profile is under the curvature floor (a broad,
+    smooth feature) is followed and counted as hysteresis follows it: the
+    chain goes through it, so a line whose every third pixel is that flat is
+    still one line, kept as lines.hysteresis keeps it; those pixels do not
+    draw themselves (``ok``), their neighbours' brushes cover them. Before,
+    they cut the chain into pieces of two pixels, all dropped under Minimum
+    Length (the Pencil sketch valleys of the scan demo, issue 19)."""
+    p = _segment(c0=20, c1=40, reach=1.5)
+    flat = p.valid & (np.arange(p.valid.shape[1])[None, :] % 3 == 0)
+    p = lines.Profiles(offset=p.offset, height=p.height,
+                       curvature=np.where(flat, _F32(-1e-5), p.curvature).astype(_F32),
+                       step=p.step, direction=p.direction, valid=p.valid)
+    ok, on = lg.on_line(p, 0.1)
+    assert (on & flat).any() and not (ok & flat).any()
+    keep = lg.kept(p, 0.1, 0.5, min_length=15)
+    assert keep[p.valid & ~flat].all()
+    ref = lines.hysteresis(p, 0.1, 0.5, min_length=15)
+    assert ref[p.valid].all()
+    alpha, _ = lg.ink(p, 3.0, threshold=0.1, strong=0.5, min_length=15)
+    assert alpha[20, 22:39].min() > 0.8           # one line, no gap (the neighbours cover)
