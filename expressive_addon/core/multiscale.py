@@ -178,29 +178,36 @@ def _sl(ndim, axis, sl):
     return tuple(out)
 
 
-def _pad_axis(a, axis, before, after):
-    """``a`` with ``before`` / ``after`` copies of its first / last slice along ``axis``."""
-    if not before and not after:
-        return a
-    n = a.shape[axis]
-    shape = list(a.shape)
-    shape[axis] = n + before + after
-    out = np.empty(shape, a.dtype)
-    out[_sl(a.ndim, axis, slice(before, before + n))] = a
-    if before:
-        out[_sl(a.ndim, axis, slice(0, before))] = a[_sl(a.ndim, axis, slice(0, 1))]
-    if after:
-        out[_sl(a.ndim, axis, slice(before + n, None))] = a[_sl(a.ndim, axis, slice(n - 1, n))]
-    return out
-
-
-def _axis_restrict(a, axis):
-    n = a.shape[axis]
+def _pairs(n, before):
+    """The two pixels (clamped) that each of the ``cells(n)`` cells of a side
+    of ``n`` pixels averages, the side padded with ``before`` copies of its
+    first pixel: (j0, j1, special), the cells [j0, j1) averaging pixels
+    ``2j - before`` and ``2j - before + 1``, and (j, p, q) for the others."""
     m = cells(n)
-    o = (2 * m - n) // 2
-    p = _pad_axis(a, axis, o, 2 * m - n - o)          # cell i = pixels 2i, 2i + 1 of p
-    out = np.add(p[_sl(a.ndim, axis, slice(0, 2 * m, 2))], p[_sl(a.ndim, axis, slice(1, 2 * m, 2))])
-    out *= _F32(0.5)
+    inside = [j for j in range(m) if 2 * j - before >= 0 and 2 * j - before + 1 <= n - 1]
+    j0, j1 = (inside[0], inside[-1] + 1) if inside else (0, 0)
+    special = [(j, min(max(2 * j - before, 0), n - 1), min(max(2 * j - before + 1, 0), n - 1))
+               for j in range(m) if not j0 <= j < j1]
+    return j0, j1, special
+
+
+def _pair_sums(a, axis, before):
+    """Sums of the pixel pairs of every cell along ``axis`` (-2 or -1) of ``a``."""
+    n = a.shape[axis]
+    j0, j1, special = _pairs(n, before)
+    shape = list(a.shape)
+    shape[axis] = cells(n)
+    out = np.empty(shape, _F32)
+    nd = a.ndim
+    ax = nd + axis if axis < 0 else axis
+    if j1 > j0:
+        s0 = 2 * j0 - before
+        np.add(a[_sl(nd, ax, slice(s0, s0 + 2 * (j1 - j0), 2))],
+               a[_sl(nd, ax, slice(s0 + 1, s0 + 2 * (j1 - j0), 2))],
+               out=out[_sl(nd, ax, slice(j0, j1))])
+    for j, p, q in special:
+        np.add(a[_sl(nd, ax, slice(p, p + 1))], a[_sl(nd, ax, slice(q, q + 1))],
+               out=out[_sl(nd, ax, slice(j, j + 1))])
     return out
 
 
@@ -234,8 +241,12 @@ def restrict(a):
     the module docstring); rows are top-down here, cells are counted from the
     bottom row as Blender does."""
     a = np.asarray(a, _F32)
-    r = _axis_restrict(a[..., ::-1, :], a.ndim - 2)[..., ::-1, :]
-    return _axis_restrict(r, a.ndim - 1)
+    H, W = a.shape[-2:]
+    dh, dw = 2 * cells(H) - H, 2 * cells(W) - W
+    r = _pair_sums(a, -2, dh - dh // 2)      # top-down: the bottom row's padding is (2m - n) // 2
+    r = _pair_sums(r, -1, dw // 2)
+    r *= _F32(0.25)                          # the two halvings of the cell means, at once (exact)
+    return r
 
 
 def prolong(b, shape):
@@ -278,7 +289,7 @@ def diffuse(grad, conductance, the_plan, *, importance=None, time_scale=1.0, wor
     [0, 1] scales every pixel's time (a frame smaller than the one the plan
     was made for, such as the compositor's viewport): the plan's levels are
     then gated per pixel, as for importance."""
-    g = np.array(grad, _F32, copy=True)
+    g = np.asarray(grad, _F32)
     squeeze = g.ndim == 2
     if squeeze:
         g = g[None]
@@ -303,11 +314,14 @@ def diffuse(grad, conductance, the_plan, *, importance=None, time_scale=1.0, wor
         from concurrent.futures import ThreadPoolExecutor
         pool = ThreadPoolExecutor(int(workers))
         pool.expressive_workers = int(workers)      # the bands to cut (one per thread)
+    C, H, W = g.shape
     try:
-        out = _level(g, c, t, the_plan, 0, pool)
+        gp = _padded(g)
+        _level(gp, c, t, the_plan, 0, pool, _Work(C, H, W, pool))
     finally:
         if pool is not None:
             pool.shutdown()
+    out = np.array(_inner(gp, H, W))
     return out[0] if squeeze else out
 
 
@@ -325,7 +339,14 @@ def binomial(x):
     """The 3x3 binomial filter [1 2 1]^T [1 2 1] / 16 over the last two axes,
     edge-replicated: Blender's compositor Filter node, type Soften."""
     x = np.asarray(x, _F32)
-    return binomial_rows(x, 0, x.shape[-2], top=True, bottom=True)
+    *lead, H, W = x.shape
+    xp = _padded(x.reshape((-1, H, W)))
+    K = xp.shape[0]
+    z = np.empty((K, H * (W + 2)), _F32)
+    b1, b2 = np.empty(K * (H + 1) * (W + 2), _F32), np.empty(K * H * (W + 2), _F32)
+    z[:, 1:-1] = _filter16(xp, 0, H, W, b1, b2)
+    z *= _F32(1.0 / 16.0)
+    return np.array(z.reshape(K, H, W + 2)[:, :, 1:W + 1]).reshape(x.shape)
 
 
 def step_weights(c):
@@ -334,56 +355,69 @@ def step_weights(c):
     return a, binomial(a)
 
 
-def _steps(g, a, sa, n, first, t, dt, pool=None):
-    """``n`` steps numbered from ``first`` (1-based), in place, of
+# The levels keep their planes padded by one replicated pixel on every side
+# and flattened, (K, (H + 2) (W + 2)): a band of rows is then one contiguous
+# run of each plane, and every neighbour is a fixed offset (1 across, W + 2
+# down), so NumPy runs each operation as one loop over the band (a view of
+# a few columns of an image would run about three times slower). The
+# padding is what the edge replication reads.
 
-        g' = g + (dt / 1/4) a (S(a g) - g S(a)),
-
-    S the binomial filter (:func:`binomial`), i.e. the flux
-    ``k_q sqrt(c_p c_q) (g_q - g_p)`` from each of the 8 neighbours q with
-    the binomial weights k_q: an explicit Perona-Malik step on the 3x3
-    binomial stencil, which spreads as far as a 4-neighbour step of ``dt``
-    and is stable for ``dt <= 1/4``. A pixel with c = 0 neither gives nor
-    takes. (The compositor's Filter node clamps negatives: it filters the
-    positive and negative parts of ``a g`` apart, which is the same sum.)
-    Pixel p takes step j only where its time ``t(p) + 1/2 > j``."""
-    if n <= 0 or dt <= 0:
-        return g
-    lam = _F32(dt / 0.25)
-    if np.ndim(t) == 0:
-        k = min(n, int(math.floor(float(t) + 0.5 - (first - 1))))
-    else:
-        k = n
-    if k <= 0:
-        return g
-    C, H, W = g.shape
-    x = np.empty_like(g)
-    wa = a * lam                                  # a (dt / 1/4), once per call
-    bands = _bands(H, pool)
-
-    def products(rows):
-        r0, r1 = rows
-        np.multiply(g[:, r0:r1], a[r0:r1], out=x[:, r0:r1])
-
-    def update(rows, i):
-        r0, r1 = rows
-        h0, h1 = max(r0 - 1, 0), min(r1 + 1, H)
-        d = binomial_rows(x[:, h0:h1], r0 - h0, r1 - h0, top=r0 == 0, bottom=r1 == H)
-        gs = g[:, r0:r1] * sa[r0:r1]
-        d -= gs
-        if np.ndim(t) == 0:
-            d *= wa[r0:r1]
-        else:
-            d *= wa[r0:r1] * (t[r0:r1] > _F32(first - 0.5 + i))
-        g[:, r0:r1] += d
-
-    for i in range(k):
-        _map(pool, products, bands)
-        _map(pool, lambda rows: update(rows, i), bands)
-    return g
+#: Pixels of a band of rows: its temporaries stay in cache.
+_BAND_PIXELS = 1 << 15
 
 
-def _bands(H, pool):
+def _padded(x):
+    """(K, H, W) -> (K, (H + 2) (W + 2)) with the edges replicated."""
+    K, H, W = x.shape
+    p = np.empty((K, H + 2, W + 2), _F32)
+    p[:, 1:H + 1, 1:W + 1] = x
+    p[:, 1:H + 1, 0] = x[:, :, 0]
+    p[:, 1:H + 1, W + 1] = x[:, :, W - 1]
+    p[:, 0] = p[:, 1]
+    p[:, H + 1] = p[:, H]
+    return p.reshape(K, (H + 2) * (W + 2))
+
+
+def _inner(p, H, W):
+    """The (K, H, W) view of the image in a padded plane."""
+    return p.reshape(p.shape[0], H + 2, W + 2)[:, 1:H + 1, 1:W + 1]
+
+
+def _fix_columns(p, r0, r1, H, W):
+    """Replicate the first and last columns of rows [r0, r1) into the padding."""
+    q = p.reshape(p.shape[0], H + 2, W + 2)[:, r0 + 1:r1 + 1]
+    q[:, :, 0] = q[:, :, 1]
+    q[:, :, W + 1] = q[:, :, W]
+
+
+class _Work:
+    """Buffers that every level and step of one diffusion reuses: the padded
+    products ``a g`` of a step and two flat band buffers per thread."""
+
+    def __init__(self, C, H, W, pool):
+        self.x = np.empty(C * (H + 2) * (W + 2), _F32)
+        n = 1 if pool is None else getattr(pool, "expressive_workers", 1)
+        self.bufs = [[np.empty(0, _F32), np.empty(0, _F32)] for _ in range(n)]
+
+    def products(self, C, H, W):
+        return self.x[:C * (H + 2) * (W + 2)].reshape(C, (H + 2) * (W + 2))
+
+    def band(self, k, *sizes):
+        """Thread ``k``'s two buffers, of at least these sizes."""
+        out = []
+        for j, size in enumerate(sizes):
+            if self.bufs[k][j].size < size:
+                self.bufs[k][j] = np.empty(size, _F32)
+            out.append(self.bufs[k][j])
+        return out
+
+
+def _band_rows(H, W):
+    return max(4, min(H, -(-_BAND_PIXELS // max(W, 1))))
+
+
+def _chunks(H, pool):
+    """Rows [R0, R1) of each thread: one contiguous chunk per thread."""
     n = 1 if pool is None else getattr(pool, "expressive_workers", 1)
     n = max(1, min(n, H // 16 or 1))
     cuts = [H * j // n for j in range(n + 1)]
@@ -399,49 +433,250 @@ def _map(pool, fn, items):
             pass
 
 
-def binomial_rows(x, i0, i1, top, bottom):
-    """Rows [i0, i1) of :func:`binomial` of ``x`` (..., h, W), where ``x``
-    holds those rows and at most one row of halo on each side; ``top`` /
-    ``bottom``: the band touches the image's first / last row (edge
-    replication there)."""
-    up = x[..., i0 - 1:i1 - 1, :] if i0 > 0 else None
-    dn = x[..., i0 + 1:i1 + 1, :] if i1 < x.shape[-2] else None
-    mid = x[..., i0:i1, :]
-    y = mid * _F32(2.0)
-    if up is not None and up.shape[-2] == mid.shape[-2]:
-        y += up
-    else:
-        y[..., 1:, :] += mid[..., :-1, :]
-        y[..., :1, :] += mid[..., :1, :] if top else x[..., i0 - 1:i0, :]
-    if dn is not None and dn.shape[-2] == mid.shape[-2]:
-        y += dn
-    else:
-        y[..., :-1, :] += mid[..., 1:, :]
-        y[..., -1:, :] += mid[..., -1:, :] if bottom else x[..., i1:i1 + 1, :]
-    z = y * _F32(2.0)
-    z[..., :, 1:] += y[..., :, :-1]
-    z[..., :, :1] += y[..., :, :1]
-    z[..., :, :-1] += y[..., :, 1:]
-    z[..., :, -1:] += y[..., :, -1:]
-    z *= _F32(1.0 / 16.0)
+def _filter16(xp, r0, n, W, b1, b2):
+    """16 times the binomial filter of rows [r0, r0 + n) of the padded planes
+    ``xp`` (K, (H + 2) (W + 2)): [1 1] sums down the rows twice, then across
+    twice, on the flattened rows. Returns (K, n (W + 2) - 2), a view of
+    ``b2``: the flattened padded rows less their first and last pixel (the
+    values in the padding columns are not the filter's)."""
+    K = xp.shape[0]
+    R = W + 2
+    P0, L = (r0 + 1) * R, n * R
+    u = b1[:K * (L + R)].reshape(K, L + R)
+    np.add(xp[:, P0 - R:P0 + L], xp[:, P0:P0 + L + R], out=u)
+    y = b2[:K * L].reshape(K, L)
+    np.add(u[:, :L], u[:, R:], out=y)                    # [1 2 1] down the rows
+    s = b1[:K * (L - 1)].reshape(K, L - 1)
+    np.add(y[:, :-1], y[:, 1:], out=s)
+    z = b2[:K * (L - 2)].reshape(K, L - 2)
+    np.add(s[:, :-1], s[:, 1:], out=z)                   # [1 2 1] across
     return z
 
 
-def _level(g, c, t, pl, level, pool=None):
-    a, sa = step_weights(c)
+def _weights(c, lam, work):
+    """The padded planes of a level's step: ``a = sqrt(c)`` (its padding
+    replicated), ``sa16 = 16 S(a)``, and ``wa16 = a lam / 16`` for steps of
+    ``lam`` / 4 (the factors of 16 are exact)."""
+    H, W = c.shape
+    a = _padded(np.sqrt(np.maximum(c, _F32(0.0)))[None])
+    sa16 = np.empty_like(a)
+    R = W + 2
+    B = _band_rows(H, W)
+    for r0 in range(0, H, B):
+        n = min(B, H - r0)
+        b1, b2 = work.band(0, (n + 1) * R, n * R)
+        P0 = (r0 + 1) * R
+        sa16[:, P0 + 1:P0 + n * R - 1] = _filter16(a, r0, n, W, b1, b2)
+    sa16[:, :R + 1] = 0.0
+    sa16[:, -R - 1:] = 0.0
+    wa16 = a * (_F32(lam) * _F32(1.0 / 16.0))
+    return a[0], sa16[0], wa16[0]
+
+
+def _steps(g, a, sa16, wa16, n, first, t, H, W, work, pool=None):
+    """``n`` steps numbered from ``first`` (1-based), in place on the padded
+    planes ``g`` (C, (H + 2) (W + 2)), of
+
+        g' = g + (dt / 1/4) a (S(a g) - g S(a)),
+
+    S the binomial filter (:func:`binomial`), i.e. the flux
+    ``k_q sqrt(c_p c_q) (g_q - g_p)`` from each of the 8 neighbours q with
+    the binomial weights k_q: an explicit Perona-Malik step on the 3x3
+    binomial stencil, which spreads as far as a 4-neighbour step of ``dt``
+    and is stable for ``dt <= 1/4``. A pixel with c = 0 neither gives nor
+    takes. (The compositor's Filter node clamps negatives: it filters the
+    positive and negative parts of ``a g`` apart, which is the same sum.)
+    Pixel p takes step j only where its time ``t(p) + 1/2 > j``.
+
+    ``a``, ``sa16``, ``wa16``: the padded planes of :func:`_weights`, so a
+    step is ``g += wa16 (16 S(a g) - g sa16)``. It runs band by band down
+    each thread's chunk of rows: a band first forms the products ``a g`` of
+    the rows that it and the next band read (from values no band has updated
+    yet), then updates its own rows; the products of the rows where two
+    chunks meet are formed before the threads start, so the result does not
+    depend on the threads."""
+    if n <= 0:
+        return g
+    if np.ndim(t) == 0:
+        k = min(n, int(math.floor(float(t) + 0.5 - (first - 1))))
+    else:
+        k = n
+    if k <= 0:
+        return g
+    C = g.shape[0]
+    R = W + 2
+    x = work.products(C, H, W)
+    chunks = _chunks(H, pool)
+    B = _band_rows(H, W)
+    gated = np.ndim(t) != 0
+
+    def products(q0, q1):
+        # the padding columns of g and a are replicated, so are the products'
+        np.multiply(g[:, (q0 + 1) * R:(q1 + 1) * R], a[(q0 + 1) * R:(q1 + 1) * R],
+                    out=x[:, (q0 + 1) * R:(q1 + 1) * R])
+        if q0 == 0:
+            x[:, :R] = x[:, R:2 * R]
+        if q1 == H:
+            x[:, (H + 1) * R:] = x[:, H * R:(H + 1) * R]
+
+    def sweep(j, i):
+        R0, R1 = chunks[j]
+        done = R0 + 1 if R0 > 0 else 0           # products this chunk forms: [done, hi)
+        hi = R1 - 1 if R1 < H else H
+        thr = _F32(first - 0.5 + i)
+        for r0 in range(R0, R1, B):
+            r1 = min(r0 + B, R1)
+            need = min(r1 + 1, hi)
+            if need > done:
+                products(done, need)
+                done = need
+            m = r1 - r0
+            b1, b2 = work.band(j, C * (m + 1) * R, C * m * R)
+            d = _filter16(x, r0, m, W, b1, b2)
+            P0, P1 = (r0 + 1) * R + 1, (r1 + 1) * R - 1
+            gs = b1[:d.size].reshape(d.shape)
+            gb = g[:, P0:P1]
+            np.multiply(gb, sa16[P0:P1], out=gs)
+            d -= gs
+            if gated:
+                d *= wa16[P0:P1] * (t[P0:P1] > thr)
+            else:
+                d *= wa16[P0:P1]
+            gb += d
+            _fix_columns(g, r0, r1, H, W)
+
+    for i in range(k):
+        for R0, _ in chunks[1:]:
+            products(R0 - 1, R0 + 1)
+        _map(pool, lambda j: sweep(j, i), range(len(chunks)))
+    return g
+
+
+def _rows_of_cells(H, m):
+    """The prolongation down the (top-down) rows: fine row r of parity p
+    reads coarse row ``J0 + (r - p) // 2`` with weight 3/4 and row ``O0 + (r
+    - p) // 2`` of the coarse rows padded by one (replicated) on each side
+    with weight 1/4; returns [(p, J0, O0)]."""
+    o = (2 * m - H) // 2
+    out = []
+    for p in (0, 1):
+        if p >= H:
+            break
+        k = H - 1 - p + o                       # position on the 2m grid, bottom-up
+        J = m - 1 - k // 2
+        out.append((p, J, J + 2 if k % 2 == 0 else J))
+    return out
+
+
+def _columns_prolonged(b, W):
+    """The prolongation across the columns of ``b`` (K, m, w) to W columns,
+    padded by one replicated column on each side: (K, m, W + 2)."""
+    K, m, w = b.shape
+    q = b * _F32(0.25)
+    b75 = b * _F32(0.75)
+    full = np.empty((K, m, 2 * w), _F32)
+    even = full[..., 0::2]
+    odd = full[..., 1::2]
+    np.add(b75[..., 1:], q[..., :-1], out=even[..., 1:])
+    np.add(b75[..., :1], q[..., :1], out=even[..., :1])
+    np.add(b75[..., :-1], q[..., 1:], out=odd[..., :-1])
+    np.add(b75[..., -1:], q[..., -1:], out=odd[..., -1:])
+    o = (2 * w - W) // 2
+    out = np.empty((K, m, W + 2), _F32)
+    out[..., 1:W + 1] = full[..., o:o + W]
+    out[..., 0] = out[..., 1]
+    out[..., W + 1] = out[..., W]
+    return out
+
+
+def _prolong_blend(g, a, t, uc, cc, wgt, inv, shift, H, W, work, pool):
+    """g += gate (prolong(cc uc) / prolong(cc) - g), in place on the padded
+    planes ``g``: the coarse result ``uc`` ((C, h, w)) prolonged with the
+    coarse conductance ``cc`` as weights, where that weight is over 1e-6 and
+    a > 0, times the blend weight (``wgt``, or ``clip(t inv + shift, 0, 1)``
+    per pixel, ``t`` padded then). Band by band; the padding columns come
+    out replicated (every input's are)."""
+    C = g.shape[0]
+    m, w = cc.shape
+    R = W + 2
+    b = np.empty((C + 1, m, w), _F32)
+    np.multiply(uc, cc, out=b[:C])
+    b[C] = cc
+    cols = _columns_prolonged(b, W)
+    del b
+    q75 = cols * _F32(0.75)
+    q25 = np.empty((C + 1, m + 2, R), _F32)
+    np.multiply(cols, _F32(0.25), out=q25[:, 1:m + 1])
+    q25[:, 0] = q25[:, 1]
+    q25[:, m + 1] = q25[:, m]
+    del cols
+    parities = _rows_of_cells(H, m)
+    chunks = _chunks(H, pool)
+    B = _band_rows(H, W)
+    gated = np.ndim(t) != 0
+
+    def sweep(j):
+        R0, R1 = chunks[j]
+        for r0 in range(R0, R1, B):
+            r1 = min(r0 + B, R1)
+            n = r1 - r0
+            b1, b2 = work.band(j, (C + 1) * n * R, n * R)
+            pk = b1[:(C + 1) * n * R].reshape(C + 1, n, R)
+            for p, J0, O0 in parities:
+                s = r0 + ((p - r0) % 2)               # the band's first row of parity p
+                if s >= r1:
+                    continue
+                cnt = (r1 - s + 1) // 2
+                u = (s - p) // 2
+                np.add(q75[:, J0 + u:J0 + u + cnt], q25[:, O0 + u:O0 + u + cnt], out=pk[:, s - r0::2])
+            pk = pk.reshape(C + 1, n * R)
+            num, den = pk[:C], pk[C]
+            P0, P1 = (r0 + 1) * R, (r1 + 1) * R
+            ok = den > _F32(_EPS)
+            np.maximum(den, _F32(_EPS), out=den)     # the same quotients where ok; the rest is gated off
+            np.divide(num, den, out=num)
+            ok &= a[P0:P1] > 0
+            gf = b2[:n * R]
+            np.copyto(gf, ok)
+            if gated:
+                wt = t[P0:P1] * _F32(inv)
+                wt += _F32(shift)
+                np.clip(wt, 0.0, 1.0, out=wt)
+                gf *= wt
+            elif wgt < 1.0:
+                gf *= _F32(wgt)
+            gb = g[:, P0:P1]
+            num -= gb
+            num *= gf
+            gb += num
+
+    _map(pool, sweep, range(len(chunks)))
+
+
+def _level(g, c, t, pl, level, pool, work):
+    """One level, in place on the padded planes ``g`` (C, (H + 2) (W + 2));
+    ``c`` (H, W), ``t`` a number or (H, W)."""
+    H, W = c.shape
+    C = g.shape[0]
+    tp = None if np.ndim(t) == 0 else _padded(t[None])[0]
     if level >= pl.levels:
         # the coarsest level's steps are of coarse_dt: count the time in them
-        return _steps(g, a, sa, pl.coarse_steps, 1, t * (0.25 / pl.coarse_dt), pl.coarse_dt, pool)
-    _steps(g, a, sa, pl.pre, 1, t, 0.25, pool)
-    C, H, W = g.shape
+        a, sa16, wa16 = _weights(c, pl.coarse_dt / 0.25, work)
+        ts = t * (0.25 / pl.coarse_dt)
+        tsp = ts if tp is None else tp * _F32(0.25 / pl.coarse_dt)
+        return _steps(g, a, sa16, wa16, pl.coarse_steps, 1, tsp, H, W, work, pool)
+    a, sa16, wa16 = _weights(c, 1.0, work)
+    _steps(g, a, sa16, wa16, pl.pre, 1, t if tp is None else tp, H, W, work, pool)
     # restriction: (c g, c) in one pass; the conductance by its power mean
     packed = np.empty((C + 1, H, W), _F32)
-    np.multiply(g, c, out=packed[:C])
+    np.multiply(_inner(g, H, W), c, out=packed[:C])
     packed[C] = c
     r = restrict(packed)
-    gc = np.zeros((C, r.shape[1], r.shape[2]), _F32)
+    del packed
+    h, w = r.shape[1:]
+    gc = np.zeros((C, h, w), _F32)
     np.divide(r[:C], r[C], out=gc, where=r[C] > _EPS)
-    del packed, r
+    del r
     cc = restrict_conductance(c)
     if np.ndim(t) == 0:
         tc = (float(t) - (pl.pre + pl.post)) * 0.25
@@ -449,33 +684,17 @@ def _level(g, c, t, pl, level, pool=None):
         tc = restrict(t)
         tc -= _F32(pl.pre + pl.post)
         tc *= _F32(0.25)
-    uc = _level(gc, cc, tc, pl, level + 1, pool)
-    # prolongation of (cc u, cc) in one pass: bilinear, weighted by the coarse conductance
-    packed = np.empty((C + 1,) + cc.shape, _F32)
-    np.multiply(uc, cc, out=packed[:C])
-    packed[C] = cc
-    p = prolong(packed, (H, W))
-    pden = p[C]
-    up = p[:C]
-    np.divide(up, pden, out=up, where=pden > _EPS)
-    gate = (pden > _EPS) & (c > 0)
+    ucp = _padded(gc)
+    del gc
+    _level(ucp, cc, tc, pl, level + 1, pool, work)
+    uc = _inner(ucp, h, w)
+    # prolongation of (cc u, cc): bilinear, weighted by the coarse conductance
     inv, shift = level_blend(pl, level)
+    wgt = None
     if np.ndim(t) == 0:
-        w = min(max(float(t) * inv + shift, 0.0), 1.0)
-        if w <= 0.0:
-            gate = None
-        else:
-            gate = gate.astype(_F32)
-            if w < 1.0:
-                gate *= _F32(w)
-    else:
-        w = t * _F32(inv)
-        w += _F32(shift)
-        gate = gate * np.clip(w, 0.0, 1.0)
-    if gate is not None:
-        up -= g
-        up *= gate
-        g += up
-    del p, up
-    _steps(g, a, sa, pl.post, pl.pre + 1, t, 0.25, pool)
+        wgt = min(max(float(t) * inv + shift, 0.0), 1.0)
+    if wgt is None or wgt > 0.0:
+        _prolong_blend(g, a, tp, uc, cc, wgt, inv, shift, H, W, work, pool)
+    del uc, ucp, cc
+    _steps(g, a, sa16, wa16, pl.post, pl.pre + 1, t if tp is None else tp, H, W, work, pool)
     return g
