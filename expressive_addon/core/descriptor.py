@@ -214,7 +214,8 @@ def compute(
     psize = _prepare_pixel_size(pixel_size, (H, W))
     workers = _resolve_workers(workers, H, W)
 
-    grad = np.empty((2, H, W), _F32)
+    from . import multiscale
+    gp = np.empty((2, (H + 2) * (W + 2)), _F32)     # the gradient, padded (core.multiscale.padded)
     ws = np.empty((H, W), _F32)
     wc = np.empty((H, W), _F32)
     c = np.empty((H, W), _F32)
@@ -228,7 +229,7 @@ def compute(
         def stage_a(rows):
             _singularities_and_gradient(
                 normal, depth, rows, foreshortening, eps, silhouette_threshold,
-                crease_angle, grad, ws, wc, c, valid,
+                crease_angle, gp, ws, wc, c, valid,
             )
 
         _run(pool, stage_a, blocks)
@@ -237,13 +238,15 @@ def compute(
 
         # Step 3.
         if method == "multiscale":
-            from . import multiscale
             pl = plan if plan is not None else multiscale.plan(iterations * step / 0.25, shape=(H, W))
             if pl.iterations > 0:
-                grad = multiscale.diffuse(grad, c, pl, importance=importance,
+                multiscale.diffuse_padded(gp, c, pl, importance=importance,
                                           time_scale=time_scale, workers=workers)
         elif iterations > 0:
+            grad = np.array(multiscale.inner(gp, H, W))
             _diffuse(grad, c, iterations, counts, step, pool, workers)
+            gp = multiscale.padded(grad)
+            del grad
         del counts
 
         # Steps 4-5 and units, band by band.
@@ -256,7 +259,7 @@ def compute(
         )
 
         def stage_b(rows):
-            _curvature(grad, c, psize, rows, out)
+            _curvature(gp, c, psize, rows, out)
 
         _run(pool, stage_b, blocks)
     finally:
@@ -670,40 +673,166 @@ def _diffuse_band(g, cx, cy, strips, top, bottom, it, counts, strip_min, buf):
             prev = buf.prev
 
 
+# Steps 1-2 and 4 work on bands of rows padded by one replicated pixel on
+# every side and flattened, (rows + 2) x (W + 2): every neighbour is then a
+# fixed offset (1 across, W + 2 down) and each NumPy operation one loop over
+# the band (on a view of a few columns of an image it runs about three
+# times slower). The gradient is kept padded so for the whole frame
+# (``core.multiscale.padded``): the diffusion and the Sobel of step 4 read it
+# as it is.
+
+
 def _singularities_and_gradient(normal, depth, rows, fs, eps, threshold, angle,
-                                grad, ws, wc, c, valid):
-    """Steps 1-2 for rows [r0, r1), reading one row of halo."""
+                                gp, ws, wc, c, valid):
+    """Steps 1-2 for rows [r0, r1): the silhouette and crease weights, the
+    conductance and validity (into the (H, W) planes), and the gradient into
+    the padded planes ``gp`` (2, (H + 2) (W + 2)), padding included."""
     r0, r1 = rows
-    H = depth.shape[0]
+    H, W = depth.shape
+    R = W + 2
+    n = r1 - r0
+    m = n + 2                     # image rows r0 - 1 .. r1, replicated past the image
     h0, h1 = max(r0 - 1, 0), min(r1 + 1, H)
-    i0, i1 = r0 - h0, r1 - h0
-    nx, ny, nz, d, v = _normalise(normal[h0:h1], depth[h0:h1])
-    near_bg = _touches_background(v)
-    w_s = silhouette_weight(d, v, threshold, near_background=near_bg)[i0:i1]
-    w_c = crease_weight(nx, ny, nz, v, angle)[i0:i1]
-    vi = v[i0:i1]
-    gradient_from_normals(nx[i0:i1], ny[i0:i1], nz[i0:i1], foreshortening=fs,
-                          eps=eps, valid=vi, out=grad[:, r0:r1])
-    ws[r0:r1] = w_s
-    wc[r0:r1] = w_c
-    cc = c[r0:r1]
-    np.maximum(w_s, w_c, out=cc)
+    top = h0 - (r0 - 1)           # 1 where row r0 - 1 is a replica of row 0
+    comp = np.empty((4, m, R), _F32)
+    with np.errstate(invalid="ignore", over="ignore"):
+        for k in range(3):
+            comp[k, top:top + h1 - h0, 1:W + 1] = normal[h0:h1, :, k]
+        comp[3, top:top + h1 - h0, 1:W + 1] = depth[h0:h1]
+    if top:
+        comp[:, 0] = comp[:, 1]
+    if top + h1 - h0 < m:
+        comp[:, m - 1] = comp[:, m - 2]
+    comp[:, :, 0] = comp[:, :, 1]
+    comp[:, :, W + 1] = comp[:, :, W]
+    comp = comp.reshape(4, m * R)
+    nx, ny, nz, d, v = _normalise_planes(comp[0], comp[1], comp[2], comp[3])
+    band = slice(R, (n + 1) * R)               # the band's own rows, with their padding
+    # silhouettes: the Sobel of log depth (0 where invalid: d = 1 there)
+    dcol, drow = _sobel_flat(np.log(d)[None], R, 1, n + 1)
+    w_s = dcol[0]
+    np.multiply(w_s, w_s, out=w_s)
+    t = drow[0]
+    np.multiply(t, t, out=t)
+    w_s += t
+    np.sqrt(w_s, out=w_s)                      # 8 |grad log d|: the Sobel's 1/8 is in the ramp
+    _smoothstep(w_s, 0.5 * threshold, threshold, scale=8)
+    near_bg = _touches_background_flat(v, R)
+    if near_bg is not None:
+        np.maximum(w_s, near_bg[band], out=w_s)
+    # creases
+    w_c = _min_dot_flat(nx, ny, nz, v, R, m, first=r0 == 0, last=r1 == H)[band]
+    _smoothstep(w_c, float(np.cos(0.5 * angle)), float(np.cos(angle)))
+    # the gradient, with its padding (and the replicated rows past the image)
+    g0 = R if r0 > 0 else 0
+    g1 = (m - 1) * R if r1 < H else m * R
+    gradient_from_normals(nx[g0:g1], ny[g0:g1], nz[g0:g1], foreshortening=fs, eps=eps,
+                          valid=v[g0:g1], out=gp[:, r0 * R + g0:r0 * R + g1])
+    # the planes
+    vi = v[band]
+    np.multiply(w_s, vi, out=w_s)
+    np.multiply(w_c, vi, out=w_c)
+    cc = np.maximum(w_s, w_c)
     np.subtract(_F32(1.0), cc, out=cc)
     cc *= vi
-    valid[r0:r1] = vi
+    for plane, x in ((ws, w_s), (wc, w_c), (c, cc), (valid, vi)):
+        plane[r0:r1] = x.reshape(n, R)[:, 1:W + 1]
 
 
-def _curvature(grad, c, psize, rows, out):
-    """Steps 4-5 and units for rows [r0, r1), reading one row of halo."""
+def _sobel_flat(p, R, i0, i1):
+    """Per-pixel Sobel derivatives (kernel / 8, the 1/8 left out) of padded
+    flattened planes ``p`` (K, rows x R) at rows [i0, i1) (1 <= i0, i1 <=
+    rows - 1), summed as :func:`_sobel` sums them: (d/dcol, d/drow), each
+    (K, (i1 - i0) R) for those rows, padding included (the values there are
+    not derivatives, and 0 at the first and last position)."""
+    K = p.shape[0]
+    P0, P1 = i0 * R, i1 * R
+    n = P1 - P0
+    # d/dcol: [1, 2, 1] down the rows, then a central difference.
+    s = p[:, P0 - R:P1 - R] + p[:, P0 + R:P1 + R]
+    s += p[:, P0:P1]
+    s += p[:, P0:P1]
+    dcol = np.empty((K, n), _F32)
+    np.subtract(s[:, 2:], s[:, :-2], out=dcol[:, 1:-1])
+    # d/drow: [1, 2, 1] across the columns, then a central difference.
+    s = p[:, P0 - R:P1 + R - 2] + p[:, P0 - R + 2:P1 + R]
+    s += p[:, P0 - R + 1:P1 + R - 1]
+    s += p[:, P0 - R + 1:P1 + R - 1]
+    drow = np.empty((K, n), _F32)
+    np.subtract(s[:, 2 * R:], s[:, :-2 * R], out=drow[:, 1:-1])
+    for x in (dcol, drow):
+        x[:, 0] = 0.0
+        x[:, -1] = 0.0
+    return dcol, drow
+
+
+def _touches_background_flat(v, R):
+    """:func:`_touches_background` of a padded flattened band: None when it
+    holds no background."""
+    bg = ~v
+    if not bg.any():
+        return None
+    out = bg.copy()
+    out[1:] |= bg[:-1]
+    out[:-1] |= bg[1:]
+    rows = out.copy()
+    out[R:] |= rows[:-R]
+    out[:-R] |= rows[R:]
+    return out
+
+
+def _min_dot_flat(nx, ny, nz, v, R, m, first, last):
+    """The smallest dot product of each pixel's normal with its valid 3x3
+    neighbours' (as :func:`crease_weight`), on a padded flattened band of
+    ``m`` rows; ``first`` / ``last``: its first / last row is a replica
+    (the band touches the image's top / bottom). Pairs with a padding pixel
+    or a replica row are left out."""
+    mindot = np.ones(m * R, _F32)
+    bg = ~v
+    any_bg = bool(bg.any())
+    ra = 1 if first else 0                    # vertical pairs (r, r + 1), r in [ra, rb)
+    rb = m - 2 if last else m - 1
+    #  offset, first pair row, last + 1, the columns of the pairs' first pixel to leave out
+    for off, q0, q1, bad in ((1, R, (m - 1) * R, (0, R - 2)),
+                             (R, ra * R, rb * R, ()),
+                             (R + 1, ra * R, rb * R, (0, R - 2)),
+                             (R - 1, ra * R, rb * R, (1, R - 1))):
+        q1 = min(q1, m * R - off)
+        if q1 <= q0:
+            continue
+        a, b = slice(q0, q1), slice(q0 + off, q1 + off)
+        t = np.multiply(nx[a], nx[b])
+        t2 = np.multiply(ny[a], ny[b])
+        t += t2
+        np.multiply(nz[a], nz[b], out=t2)
+        t += t2
+        if any_bg:      # a pair with background is no crease (it is a silhouette)
+            np.maximum(t, bg[a], out=t)
+            np.maximum(t, bg[b], out=t)
+        for col in bad:                     # q0 is a row start: t[col::R] is that column
+            t[col::R] = 2.0
+        np.minimum(mindot[a], t, out=mindot[a])
+        np.minimum(mindot[b], t, out=mindot[b])
+    return mindot
+
+
+def _curvature(gp, c, psize, rows, out):
+    """Steps 4-5 and units for rows [r0, r1), from the padded gradient ``gp``."""
     r0, r1 = rows
-    H = c.shape[0]
-    h0, h1 = max(r0 - 1, 0), min(r1 + 1, H)
-    i0, i1 = r0 - h0, r1 - h0
-    e, f, g = tensor_from_gradient(grad[:, h0:h1])
-    e, f, g = e[i0:i1], f[i0:i1], g[i0:i1]
+    H, W = c.shape
+    R = W + 2
+    n = r1 - r0
+    dcol, drow = _sobel_flat(gp, R, r0 + 1, r1 + 1)
+
+    def view(x):
+        return x.reshape(n, R)[:, 1:W + 1]
+
     ci = c[r0:r1]
-    for a in (e, f, g):
-        a *= ci
+    # II = -Sobel(g) / 8 times c: e = -dgx/dcol, f = (dgx/drow - dgy/dcol) / 2, g = dgy/drow
+    e = np.multiply(view(dcol[0]), ci * _F32(-0.125))
+    g = np.multiply(view(drow[1]), ci * _F32(0.125))
+    f = np.subtract(view(drow[0]), view(dcol[1]))
+    f *= ci * _F32(0.0625)
     k1, k2, dir1 = out.k1[r0:r1], out.k2[r0:r1], out.dir1[r0:r1]
     principal(e, f, g, out=(k1, k2, dir1))
     if psize is not None:
@@ -729,8 +858,9 @@ def _curvature(grad, c, psize, rows, out):
     t[..., 1] = f
     t[..., 2] = g
     gr = out.gradient[r0:r1]
-    gr[..., 0] = grad[0, r0:r1]
-    gr[..., 1] = grad[1, r0:r1]
+    g3 = gp.reshape(2, H + 2, R)
+    gr[..., 0] = g3[0, r0 + 1:r1 + 1, 1:W + 1]
+    gr[..., 1] = g3[1, r0 + 1:r1 + 1, 1:W + 1]
     vi = out.valid[r0:r1]
     if not vi.all():
         for a in (k1, k2, mean, out.gaussian[r0:r1], out.silhouette[r0:r1],
@@ -795,11 +925,18 @@ def _normalise(normal, depth):
     """float32 copies: unit normals (0, 0, 1) and depth 1 where invalid."""
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         d = np.array(depth, _F32)
-        valid = np.isfinite(d)
-        valid &= d > 0
         nx = np.array(normal[..., 0], _F32)
         ny = np.array(normal[..., 1], _F32)
         nz = np.array(normal[..., 2], _F32)
+    return _normalise_planes(nx, ny, nz, d)
+
+
+def _normalise_planes(nx, ny, nz, d):
+    """:func:`_normalise` in place on float32 planes of any shape; returns
+    (nx, ny, nz, d, valid)."""
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        valid = np.isfinite(d)
+        valid &= d > 0
         n2 = nx * nx
         t = ny * ny
         n2 += t
@@ -905,10 +1042,12 @@ def _empty(H, W):
     )
 
 
-def _smoothstep(x, edge0, edge1):
-    """In place on x (float32): 0 at edge0, 1 at edge1 (either order)."""
-    x -= _F32(edge0)
-    x *= _F32(1.0 / (edge1 - edge0))
+def _smoothstep(x, edge0, edge1, scale=1):
+    """In place on x (float32): 0 at edge0, 1 at edge1 (either order), of
+    ``x / scale`` for a power of two ``scale`` (folded into the ramp's
+    constants, exactly: the same numbers as dividing first)."""
+    x -= _F32(edge0) * _F32(scale)
+    x *= _F32(1.0 / (edge1 - edge0)) / _F32(scale)
     np.clip(x, 0.0, 1.0, out=x)
     t = x * x
     x *= _F32(-2.0)

@@ -76,8 +76,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Plan", "plan", "diffuse", "restrict", "restrict_conductance", "prolong",
-           "cells", "DEFAULT_PRE", "DEFAULT_POST", "DEFAULT_COARSE_MAX", "MIN_LEVEL_SIZE"]
+__all__ = ["Plan", "plan", "diffuse", "diffuse_padded", "padded", "inner", "restrict",
+           "restrict_conductance", "prolong", "cells", "DEFAULT_PRE", "DEFAULT_POST",
+           "DEFAULT_COARSE_MAX", "MIN_LEVEL_SIZE"]
 
 _F32 = np.float32
 
@@ -293,9 +294,24 @@ def diffuse(grad, conductance, the_plan, *, importance=None, time_scale=1.0, wor
     squeeze = g.ndim == 2
     if squeeze:
         g = g[None]
+    C, H, W = g.shape
+    gp = padded(g)
+    diffuse_padded(gp, conductance, the_plan, importance=importance, time_scale=time_scale,
+                   workers=workers)
+    out = np.array(inner(gp, H, W))
+    return out[0] if squeeze else out
+
+
+def diffuse_padded(gp, conductance, the_plan, *, importance=None, time_scale=1.0, workers=1):
+    """:func:`diffuse` in place on the padded planes ``gp`` ((C, (H + 2) (W +
+    2)) float32, C-contiguous: the field with its edges replicated one pixel
+    out, as :func:`padded` makes them), which it leaves padded the same way;
+    ``conductance`` (H, W). Returns ``gp``."""
     c = np.asarray(conductance, _F32)
-    if c.shape != g.shape[1:]:
-        raise ValueError(f"conductance shape {c.shape} does not match the field's {g.shape[1:]}")
+    if c.ndim != 2 or gp.ndim != 2 or gp.shape[1] != (c.shape[0] + 2) * (c.shape[1] + 2):
+        raise ValueError(f"padded planes of shape {gp.shape} do not match a conductance of shape {c.shape}")
+    if gp.dtype != _F32 or not gp.flags.c_contiguous:
+        raise ValueError("the padded planes must be C-contiguous float32")
     s = float(time_scale)
     if not math.isfinite(s) or s < 0 or s > 1:
         raise ValueError(f"time_scale must be in [0, 1]; got {time_scale!r}")
@@ -314,15 +330,16 @@ def diffuse(grad, conductance, the_plan, *, importance=None, time_scale=1.0, wor
         from concurrent.futures import ThreadPoolExecutor
         pool = ThreadPoolExecutor(int(workers))
         pool.expressive_workers = int(workers)      # the bands to cut (one per thread)
-    C, H, W = g.shape
+    H, W = c.shape
     try:
-        gp = _padded(g)
-        _level(gp, c, t, the_plan, 0, pool, _Work(C, H, W, pool))
+        _level(gp, c, t, the_plan, 0, pool, _Work(gp.shape[0], H, W, pool))
     finally:
         if pool is not None:
             pool.shutdown()
-    out = np.array(_inner(gp, H, W))
-    return out[0] if squeeze else out
+    R = W + 2
+    gp[:, :R] = gp[:, R:2 * R]                  # the steps keep the padding columns, not rows
+    gp[:, (H + 1) * R:] = gp[:, H * R:(H + 1) * R]
+    return gp
 
 
 def level_blend(pl, level):
@@ -340,7 +357,7 @@ def binomial(x):
     edge-replicated: Blender's compositor Filter node, type Soften."""
     x = np.asarray(x, _F32)
     *lead, H, W = x.shape
-    xp = _padded(x.reshape((-1, H, W)))
+    xp = padded(x.reshape((-1, H, W)))
     K = xp.shape[0]
     z = np.empty((K, H * (W + 2)), _F32)
     b1, b2 = np.empty(K * (H + 1) * (W + 2), _F32), np.empty(K * H * (W + 2), _F32)
@@ -366,7 +383,7 @@ def step_weights(c):
 _BAND_PIXELS = 1 << 15
 
 
-def _padded(x):
+def padded(x):
     """(K, H, W) -> (K, (H + 2) (W + 2)) with the edges replicated."""
     K, H, W = x.shape
     p = np.empty((K, H + 2, W + 2), _F32)
@@ -378,7 +395,7 @@ def _padded(x):
     return p.reshape(K, (H + 2) * (W + 2))
 
 
-def _inner(p, H, W):
+def inner(p, H, W):
     """The (K, H, W) view of the image in a padded plane."""
     return p.reshape(p.shape[0], H + 2, W + 2)[:, 1:H + 1, 1:W + 1]
 
@@ -458,7 +475,7 @@ def _weights(c, lam, work):
     replicated), ``sa16 = 16 S(a)``, and ``wa16 = a lam / 16`` for steps of
     ``lam`` / 4 (the factors of 16 are exact)."""
     H, W = c.shape
-    a = _padded(np.sqrt(np.maximum(c, _F32(0.0)))[None])
+    a = padded(np.sqrt(np.maximum(c, _F32(0.0)))[None])
     sa16 = np.empty_like(a)
     R = W + 2
     B = _band_rows(H, W)
@@ -658,7 +675,7 @@ def _level(g, c, t, pl, level, pool, work):
     ``c`` (H, W), ``t`` a number or (H, W)."""
     H, W = c.shape
     C = g.shape[0]
-    tp = None if np.ndim(t) == 0 else _padded(t[None])[0]
+    tp = None if np.ndim(t) == 0 else padded(t[None])[0]
     if level >= pl.levels:
         # the coarsest level's steps are of coarse_dt: count the time in them
         a, sa16, wa16 = _weights(c, pl.coarse_dt / 0.25, work)
@@ -669,7 +686,7 @@ def _level(g, c, t, pl, level, pool, work):
     _steps(g, a, sa16, wa16, pl.pre, 1, t if tp is None else tp, H, W, work, pool)
     # restriction: (c g, c) in one pass; the conductance by its power mean
     packed = np.empty((C + 1, H, W), _F32)
-    np.multiply(_inner(g, H, W), c, out=packed[:C])
+    np.multiply(inner(g, H, W), c, out=packed[:C])
     packed[C] = c
     r = restrict(packed)
     del packed
@@ -684,10 +701,10 @@ def _level(g, c, t, pl, level, pool, work):
         tc = restrict(t)
         tc -= _F32(pl.pre + pl.post)
         tc *= _F32(0.25)
-    ucp = _padded(gc)
+    ucp = padded(gc)
     del gc
     _level(ucp, cc, tc, pl, level + 1, pool, work)
-    uc = _inner(ucp, h, w)
+    uc = inner(ucp, h, w)
     # prolongation of (cc u, cc): bilinear, weighted by the coarse conductance
     inv, shift = level_blend(pl, level)
     wgt = None
