@@ -94,3 +94,34 @@ def test_a_stock_worker_evaluates_the_drivers(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     assert "ADDON False" in r.stdout
     assert "F 1 0.2" in r.stdout and "F 6 0.55" in r.stdout and "F 11 0.9" in r.stdout, r.stdout
+
+
+@pytest.mark.skipif(not groups.lines_supported(), reason="Blender 5.x compositor lines")
+def test_noise_is_built_for_paper_or_interruptions_and_for_their_keyframes():
+    """A layer with no paper and no interruptions gets a group without the
+    noise (the compositor would evaluate it per pixel: two noise textures cost
+    about 1.5 CPU s a layer at 1080p); paper above 0, or paper keyframed from 0,
+    builds it, and the Position pass is read."""
+    def noise_nodes(ln):
+        return sum(n.bl_idname == 'ShaderNodeTexNoise' for n in ln.node_tree.nodes)
+
+    sc = _scene()
+    layer = sc.expressive.line_layers[0]
+    setup.setup(sc)
+    ln = _node(sc, "lines")
+    assert noise_nodes(ln) == 0 and not ln.inputs["Position"].is_linked
+    layer.paper = 0.4
+    setup.sync(sc)
+    ln = _node(sc, "lines")
+    assert noise_nodes(ln) == 2 and ln.inputs["Position"].is_linked
+    layer.paper = 0.0
+    setup.sync(sc)
+    assert noise_nodes(_node(sc, "lines")) == 0
+    sc.keyframe_insert('expressive.line_layers[0].paper', frame=1)
+    layer.paper = 0.6
+    sc.keyframe_insert('expressive.line_layers[0].paper', frame=11)
+    sc.frame_set(1)
+    assert layer.paper == pytest.approx(0.0)
+    setup.sync(sc)
+    ln = _node(sc, "lines")
+    assert noise_nodes(ln) == 2 and setup._our_driver(ln.inputs["Paper"]) is not None

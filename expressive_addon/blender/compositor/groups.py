@@ -74,14 +74,17 @@ def descriptor_params(iterations, shape=None):
 
 
 def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=None, *,
-                 min_length=8.0, size=3.0):
+                 min_length=8.0, size=3.0, noise=True):
     """Build parameters of one line layer's group: ``steps`` diffusion steps
     of its height field (run as the multiscale plan of ``core.multiscale``
     for a frame of ``shape`` (H, W); ridges and valleys take the
     descriptor's), and the gathers of ``core.line_gather`` for a layer of
     ``min_length`` px whose lines reach ``size`` px across (the brush, or a
     pencil's ``2 line_gather.pencil_reach``) at that frame size: the pointer-
-    jumping levels that follow its lines and the ink's spreading passes."""
+    jumping levels that follow its lines and the ink's spreading passes.
+    ``noise``: whether the group draws paper and interruptions (a layer
+    without either, never animated, gets a group without the noise, which
+    the compositor would otherwise evaluate per pixel)."""
     if mode not in MODES:
         raise ValueError("mode must be one of %s; got %r" % (", ".join(MODES), mode))
     if kind not in KINDS:
@@ -106,6 +109,7 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=Non
         "sobel_compat": 0 if compat.IS_5 else 1,
         "chain_levels": levels, "chain_reach": line_gather.chain_reach(levels),
         "spread_passes": line_gather.spread_passes(size) if mode in ("ink", "pencil") else 0,
+        "noise": bool(noise),
     }
 
 
@@ -122,6 +126,6 @@ def lines_group(params):
 
 
 def ensure_lines_group(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=None, *,
-                       min_length=8.0, size=3.0):
+                       min_length=8.0, size=3.0, noise=True):
     return lines_group(lines_params(kind, samples, steps, colour, mode, shape,
-                                    min_length=min_length, size=size))
+                                    min_length=min_length, size=size, noise=noise))

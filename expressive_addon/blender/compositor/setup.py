@@ -303,6 +303,15 @@ def _line_width(layer):
     return float(layer.size)
 
 
+def uses_noise(scene, layer):
+    """Whether a line layer draws paper or interruptions: either is above 0,
+    or keyframed (a driver carries it to the node)."""
+    if layer.paper > 0 or layer.interruptions > 0:
+        return True
+    paths = _animated_paths(scene)
+    return any(layer.path_from_id(p) in paths for p in ("paper", "interruptions"))
+
+
 def layer_values(scene, layer):
     """(build params, {input: value}) of one line layer's node."""
     spec = layer.to_spec()
@@ -312,7 +321,8 @@ def layer_values(scene, layer):
     colour = {'RENDER': "render", 'RAMP': "ramp"}.get(layer.color_source, "fixed")
     params = groups.lines_params(layer.kind, layer.samples, steps, colour, layer.mode, (h, W),
                                  min_length=float(layer.min_length) * ratio,
-                                 size=_line_width(layer) * max(1.0, ratio))
+                                 size=_line_width(layer) * max(1.0, ratio),
+                                 noise=uses_noise(scene, layer))
     ref = spec.reference_height
     values = {"Iterations": float(params["steps"]), "Reference Height": float(h),
               "Threshold": float(spec.threshold) * ref,
@@ -809,7 +819,7 @@ def _sync(scene, tree, out, rl):
             _link(tree, d[name], node.inputs[name])
         _link(tree, rl.outputs["Depth"], node.inputs["Depth"])
         _link(tree, rl.outputs["Normal"], node.inputs["Normal"])
-        if layer.paper > 0 or layer.interruptions > 0:
+        if uses_noise(scene, layer):
             _enable_pass(scene, read_layer(scene, rl), "use_pass_position")
             pos = rl.outputs.get("Position")
             if pos is not None:
