@@ -379,8 +379,10 @@ def step_weights(c):
 # a few columns of an image would run about three times slower). The
 # padding is what the edge replication reads.
 
-#: Pixels of a band of rows: its temporaries stay in cache.
-_BAND_PIXELS = 1 << 15
+#: Pixels of a band of rows (per plane). Measured on 2 cores at 1080p and
+#: 2160p: smaller bands lose more to NumPy's per-call cost than they gain in
+#: cache, larger ones fall out of cache.
+_BAND_PIXELS = 1 << 17
 
 
 def padded(x):
@@ -450,12 +452,12 @@ def _map(pool, fn, items):
             pass
 
 
-def _filter16(xp, r0, n, W, b1, b2):
+def _filter16(xp, r0, n, W, b1, b2, out=None):
     """16 times the binomial filter of rows [r0, r0 + n) of the padded planes
     ``xp`` (K, (H + 2) (W + 2)): [1 1] sums down the rows twice, then across
     twice, on the flattened rows. Returns (K, n (W + 2) - 2), a view of
-    ``b2``: the flattened padded rows less their first and last pixel (the
-    values in the padding columns are not the filter's)."""
+    ``b2`` (or ``out``): the flattened padded rows less their first and last
+    pixel (the values in the padding columns are not the filter's)."""
     K = xp.shape[0]
     R = W + 2
     P0, L = (r0 + 1) * R, n * R
@@ -465,28 +467,39 @@ def _filter16(xp, r0, n, W, b1, b2):
     np.add(u[:, :L], u[:, R:], out=y)                    # [1 2 1] down the rows
     s = b1[:K * (L - 1)].reshape(K, L - 1)
     np.add(y[:, :-1], y[:, 1:], out=s)
-    z = b2[:K * (L - 2)].reshape(K, L - 2)
+    z = b2[:K * (L - 2)].reshape(K, L - 2) if out is None else out
     np.add(s[:, :-1], s[:, 1:], out=z)                   # [1 2 1] across
     return z
 
 
-def _weights(c, lam, work):
+def _weights(c, lam, work, pool=None):
     """The padded planes of a level's step: ``a = sqrt(c)`` (its padding
     replicated), ``sa16 = 16 S(a)``, and ``wa16 = a lam / 16`` for steps of
     ``lam`` / 4 (the factors of 16 are exact)."""
     H, W = c.shape
-    a = padded(np.sqrt(np.maximum(c, _F32(0.0)))[None])
-    sa16 = np.empty_like(a)
     R = W + 2
+    a = padded(c[None])
+    np.maximum(a, _F32(0.0), out=a)
+    np.sqrt(a, out=a)
+    sa16 = np.empty_like(a)
+    wa16 = np.empty_like(a)
+    lam16 = _F32(lam) * _F32(1.0 / 16.0)
+    chunks = _chunks(H, pool)
     B = _band_rows(H, W)
-    for r0 in range(0, H, B):
-        n = min(B, H - r0)
-        b1, b2 = work.band(0, (n + 1) * R, n * R)
-        P0 = (r0 + 1) * R
-        sa16[:, P0 + 1:P0 + n * R - 1] = _filter16(a, r0, n, W, b1, b2)
-    sa16[:, :R + 1] = 0.0
-    sa16[:, -R - 1:] = 0.0
-    wa16 = a * (_F32(lam) * _F32(1.0 / 16.0))
+
+    def sweep(j):
+        R0, R1 = chunks[j]
+        for r0 in range(R0, R1, B):
+            n = min(B, R1 - r0)
+            b1, b2 = work.band(j, (n + 1) * R, n * R)
+            P0 = (r0 + 1) * R
+            _filter16(a, r0, n, W, b1, b2, out=sa16[:, P0 + 1:P0 + n * R - 1])
+            np.multiply(a[:, P0:P0 + n * R], lam16, out=wa16[:, P0:P0 + n * R])
+
+    _map(pool, sweep, range(len(chunks)))
+    for x in (sa16, wa16):
+        x[:, :R + 1] = 0.0
+        x[:, -R - 1:] = 0.0
     return a[0], sa16[0], wa16[0]
 
 
@@ -611,32 +624,41 @@ def _prolong_blend(g, a, t, uc, cc, wgt, inv, shift, H, W, work, pool):
     planes ``g``: the coarse result ``uc`` ((C, h, w)) prolonged with the
     coarse conductance ``cc`` as weights, where that weight is over 1e-6 and
     a > 0, times the blend weight (``wgt``, or ``clip(t inv + shift, 0, 1)``
-    per pixel, ``t`` padded then). Band by band; the padding columns come
-    out replicated (every input's are)."""
+    per pixel, ``t`` padded then). Band by band, the columns first on the
+    coarse rows a band reads; the padding columns come out replicated (every
+    input's are)."""
     C = g.shape[0]
     m, w = cc.shape
     R = W + 2
-    b = np.empty((C + 1, m, w), _F32)
-    np.multiply(uc, cc, out=b[:C])
-    b[C] = cc
-    cols = _columns_prolonged(b, W)
-    del b
-    q75 = cols * _F32(0.75)
-    q25 = np.empty((C + 1, m + 2, R), _F32)
-    np.multiply(cols, _F32(0.25), out=q25[:, 1:m + 1])
-    q25[:, 0] = q25[:, 1]
-    q25[:, m + 1] = q25[:, m]
-    del cols
     parities = _rows_of_cells(H, m)
+    o = (2 * m - H) // 2
     chunks = _chunks(H, pool)
     B = _band_rows(H, W)
     gated = np.ndim(t) != 0
+
+    def cell(r):                                  # the coarse row (top-down) fine row r reads with 3/4
+        return m - 1 - (H - 1 - r + o) // 2
 
     def sweep(j):
         R0, R1 = chunks[j]
         for r0 in range(R0, R1, B):
             r1 = min(r0 + B, R1)
             n = r1 - r0
+            # the coarse rows the band reads: [Jf - 1, Jl + 1], clamped
+            Jf, Jl = cell(r0), cell(r1 - 1)
+            ca, cb = max(Jf - 1, 0), min(Jl + 2, m)
+            b = np.empty((C + 1, cb - ca, w), _F32)
+            np.multiply(uc[:, ca:cb], cc[ca:cb], out=b[:C])
+            b[C] = cc[ca:cb]
+            cols = _columns_prolonged(b, W)           # (C + 1, cb - ca, R)
+            q75 = cols[:, Jf - ca:Jl + 1 - ca] * _F32(0.75)
+            q25 = np.empty((C + 1, Jl - Jf + 3, R), _F32)     # coarse rows Jf - 1 .. Jl + 1
+            lo, hi = ca - (Jf - 1), cb - (Jf - 1)
+            np.multiply(cols, _F32(0.25), out=q25[:, lo:hi])
+            if lo:
+                q25[:, :lo] = q25[:, lo:lo + 1]
+            if hi < q25.shape[1]:
+                q25[:, hi:] = q25[:, hi - 1:hi]
             b1, b2 = work.band(j, (C + 1) * n * R, n * R)
             pk = b1[:(C + 1) * n * R].reshape(C + 1, n, R)
             for p, J0, O0 in parities:
@@ -645,7 +667,8 @@ def _prolong_blend(g, a, t, uc, cc, wgt, inv, shift, H, W, work, pool):
                     continue
                 cnt = (r1 - s + 1) // 2
                 u = (s - p) // 2
-                np.add(q75[:, J0 + u:J0 + u + cnt], q25[:, O0 + u:O0 + u + cnt], out=pk[:, s - r0::2])
+                jm, jo = J0 + u - Jf, O0 + u - Jf       # local rows of q75 and q25
+                np.add(q75[:, jm:jm + cnt], q25[:, jo:jo + cnt], out=pk[:, s - r0::2])
             pk = pk.reshape(C + 1, n * R)
             num, den = pk[:C], pk[C]
             P0, P1 = (r0 + 1) * R, (r1 + 1) * R
@@ -670,6 +693,50 @@ def _prolong_blend(g, a, t, uc, cc, wgt, inv, shift, H, W, work, pool):
     _map(pool, sweep, range(len(chunks)))
 
 
+def _restricted(g, c, H, W, pool):
+    """The cell means (Blender's grid, as :func:`restrict`) of ``c g`` (the
+    padded planes ``g``), ``c`` and ``max(c, 1e-6)^-4``: (C + 2, h, w), band
+    by band of coarse rows."""
+    C = g.shape[0]
+    m, n = cells(H), cells(W)
+    dh, dw = 2 * m - H, 2 * n - W
+    before = dh - dh // 2                         # top-down: the bottom row's padding is dh // 2
+    gi = inner(g, H, W)
+    out = np.empty((C + 2, m, n), _F32)
+
+    def fine(j, k):                               # fine row k (0, 1) of cell row j
+        return min(max(2 * j - before + k, 0), H - 1)
+
+    B = max(4, -(-_BAND_PIXELS // W))              # cell rows
+    bands = [(j0, min(j0 + B, m)) for j0 in range(0, m, B)]
+
+    def band(rows):
+        j0, j1 = rows
+        fa, fb = fine(j0, 0), fine(j1 - 1, 1) + 1
+        x = np.empty((C + 2, fb - fa, W), _F32)
+        np.multiply(gi[:, fa:fb], c[fa:fb], out=x[:C])
+        x[C] = c[fa:fb]
+        q = x[C + 1]
+        np.maximum(c[fa:fb], _F32(C_FLOOR), out=q)
+        np.divide(_F32(1.0), q, out=q)
+        q *= q
+        q *= q                                    # c^-4
+        rs = np.empty((C + 2, j1 - j0, W), _F32)
+        inside = [j for j in range(j0, j1) if fine(j, 0) == 2 * j - before and fine(j, 1) == fine(j, 0) + 1]
+        if inside:
+            ja, jb = inside[0], inside[-1] + 1
+            s0 = fine(ja, 0) - fa
+            np.add(x[:, s0:s0 + 2 * (jb - ja):2], x[:, s0 + 1:s0 + 2 * (jb - ja):2], out=rs[:, ja - j0:jb - j0])
+        for jj in range(j0, j1):
+            if not inside or not ja <= jj < jb:
+                np.add(x[:, fine(jj, 0) - fa], x[:, fine(jj, 1) - fa], out=rs[:, jj - j0])
+        r = _pair_sums(rs, -1, dw // 2)
+        np.multiply(r, _F32(0.25), out=out[:, j0:j1])
+
+    _map(pool, band, bands)
+    return out
+
+
 def _level(g, c, t, pl, level, pool, work):
     """One level, in place on the padded planes ``g`` (C, (H + 2) (W + 2));
     ``c`` (H, W), ``t`` a number or (H, W)."""
@@ -678,23 +745,25 @@ def _level(g, c, t, pl, level, pool, work):
     tp = None if np.ndim(t) == 0 else padded(t[None])[0]
     if level >= pl.levels:
         # the coarsest level's steps are of coarse_dt: count the time in them
-        a, sa16, wa16 = _weights(c, pl.coarse_dt / 0.25, work)
+        a, sa16, wa16 = _weights(c, pl.coarse_dt / 0.25, work, pool)
         ts = t * (0.25 / pl.coarse_dt)
         tsp = ts if tp is None else tp * _F32(0.25 / pl.coarse_dt)
         return _steps(g, a, sa16, wa16, pl.coarse_steps, 1, tsp, H, W, work, pool)
-    a, sa16, wa16 = _weights(c, 1.0, work)
+    a, sa16, wa16 = _weights(c, 1.0, work, pool)
     _steps(g, a, sa16, wa16, pl.pre, 1, t if tp is None else tp, H, W, work, pool)
-    # restriction: (c g, c) in one pass; the conductance by its power mean
-    packed = np.empty((C + 1, H, W), _F32)
-    np.multiply(inner(g, H, W), c, out=packed[:C])
-    packed[C] = c
-    r = restrict(packed)
-    del packed
+    # restriction: the field by its conductance-weighted mean, the
+    # conductance by its power mean (as restrict_conductance)
+    r = _restricted(g, c, H, W, pool)
     h, w = r.shape[1:]
     gc = np.zeros((C, h, w), _F32)
     np.divide(r[:C], r[C], out=gc, where=r[C] > _EPS)
+    cc = r[C + 1]
+    np.divide(_F32(1.0), cc, out=cc)
+    np.sqrt(cc, out=cc)
+    np.sqrt(cc, out=cc)                          # (mean c^-4)^(-1/4)
+    cc[cc < _F32(C_CUT)] = 0.0
+    cc = np.array(cc)
     del r
-    cc = restrict_conductance(c)
     if np.ndim(t) == 0:
         tc = (float(t) - (pl.pre + pl.post)) * 0.25
     else:
