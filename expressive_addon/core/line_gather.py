@@ -79,9 +79,12 @@ more than once, so a small closed speck may pass). Lines fading below
 pixel is a *seed*: its skeleton point (as the offset ``r = s - p`` from the
 pixel, x right, y up) and its brush radius. Each pass reads the four
 neighbours' seeds (outside the frame: none), moves each to this pixel
-(``r + (dx, dy)``) and keeps the one whose disk reaches furthest past this
-pixel (largest ``radius - |r|``; a tie keeps the current seed, then the
-first of +x, -x, +y, -y). After P passes every pixel within P px (4-
+(``r + (dx, dy)``) and keeps the nearest (smallest ``|r|^2``, which is the
+disk that reaches furthest past this pixel, since the radius is the
+layer's; a tie keeps the current seed, then the first of +x, -x, +y, -y).
+The compositor scores a seed once, its squared distance plus 1e9 where
+there is none, so a pass costs four reads and 45 nodes (it took 88 when
+it compared ``radius - |r|`` with the no-seed case apart). After P passes every pixel within P px (4-
 neighbour steps) of a seed knows its nearest skeleton point, and its ink is
 ``band_coverage(|r|, 2 radius)``: the union of round brushes on the
 skeleton points, through the same 2 px tent filter as the Python stage's
@@ -116,8 +119,6 @@ BAND = 1.0
 MAX_LEVELS = 5
 #: At most this many spreading passes (brushes up to about 7 px wide reach their edge).
 MAX_PASSES = 6
-#: The score of "no seed".
-_NONE = _F32(-1e9)
 
 
 def spread_passes(size):
@@ -262,8 +263,11 @@ def seeds(profiles: Profiles, keep):
             np.where(keep, np.asarray(profiles.height, _F32), 0).astype(_F32))
 
 
-def _score(rx, ry, h, radius):
-    return np.where(h > 0, _F32(radius) - np.sqrt(rx * rx + ry * ry), _NONE).astype(_F32)
+def _score(rx, ry, h):
+    """A seed's squared distance, plus 1e9 where there is no seed (``h <= 0``),
+    in the compositor's order of operations."""
+    pen = np.where(h > 0, _F32(0), _F32(1e9)).astype(_F32)
+    return (ry * ry + (rx * rx + pen)).astype(_F32)
 
 
 def _neighbour(a, dx, dy):
@@ -276,29 +280,31 @@ def _neighbour(a, dx, dy):
     return out
 
 
-def spread(seed, passes, radius):
+def spread(seed, passes):
     """``seed`` (the planes of :func:`seeds`) after ``passes`` spreading
-    passes for brushes of ``radius`` px (module doc)."""
+    passes (module doc): each pass moves the four neighbours' seeds to the
+    pixel (``r + (dx, dy)``; a neighbour without a seed gives none) and keeps
+    the nearest, the current one on a tie. The brush radius is one number per
+    layer, so the nearest seed is the one whose disk reaches furthest."""
     cur = tuple(np.asarray(p, _F32) for p in seed)
     for _ in range(int(passes)):
         best = cur
-        bs = _score(*cur, radius)
+        bs = _score(*cur)
         for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
             n = [_neighbour(p, dx, dy) for p in cur]
-            has = (n[2] > 0).astype(_F32)
-            cand = (n[0] + _F32(dx) * has, n[1] + _F32(dy) * has, n[2])
-            cs = _score(*cand, radius)
-            m = cs > bs
+            cand = (n[0] + _F32(dx), n[1] + _F32(dy), n[2])
+            cs = _score(*cand)
+            m = cs < bs
             best = tuple(np.where(m, c, b) for c, b in zip(cand, best))
-            bs = np.where(m, cs, bs)
+            bs = np.minimum(cs, bs)
         cur = best
     return cur
 
 
-def _spread_kept(profiles, threshold, strong, min_length, levels, passes, radius):
-    """The kept lines' seeds after ``passes`` spreading passes of ``radius``."""
+def _spread_kept(profiles, threshold, strong, min_length, levels, passes):
+    """The kept lines' seeds after ``passes`` spreading passes."""
     keep = kept(profiles, threshold, strong, min_length, levels=levels)
-    return spread(seeds(profiles, keep), passes, radius)
+    return spread(seeds(profiles, keep), passes)
 
 
 def ink(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_length=0.0,
@@ -312,7 +318,7 @@ def ink(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_length=0
     if not (np.isfinite(size) and size > 0):
         raise ValueError(f"size must be finite and > 0; got {size!r}")
     seed = _spread_kept(profiles, threshold, strong, min_length, levels,
-                        spread_passes(size) if passes is None else passes, 0.5 * float(size))
+                        spread_passes(size) if passes is None else passes)
     rx, ry, h = seed
     cov = band_coverage(np.sqrt(rx * rx + ry * ry), size, filter_width)
     return (np.where(h > 0, cov, 0) * _F32(opacity)).astype(_F32), seed
@@ -334,7 +340,7 @@ def pencil(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_lengt
     :func:`spread_passes` of twice the reach."""
     reach = pencil_reach(size, pencil_sigma)
     seed = _spread_kept(profiles, threshold, strong, min_length, levels,
-                        spread_passes(2 * reach) if passes is None else passes, reach)
+                        spread_passes(2 * reach) if passes is None else passes)
     rx, ry, h = seed
     has = h > 0
     near = Profiles(offset=np.sqrt(rx * rx + ry * ry).astype(_F32), height=h,
