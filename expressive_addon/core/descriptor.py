@@ -34,6 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .multiscale import const as _const
+
 __all__ = [
     "Descriptor",
     "compute",
@@ -288,7 +290,7 @@ def gradient_from_normals(nx, ny, nz, *, foreshortening=1.0, eps=0.01, valid=Non
         np.negative(nx, out=grad[0])
         np.negative(ny, out=grad[1])
     else:
-        s = np.maximum(nz, _F32(eps))
+        s = np.maximum(nz, _const(eps, nz))
         if foreshortening != 1.0:
             np.power(s, _F32(foreshortening), out=s)
         np.divide(_F32(-1.0), s, out=s)
@@ -519,7 +521,7 @@ def principal(e, f, g, *, out=None):
     pos = np.greater_equal(v, 0).astype(_F32)
     np.abs(v, out=v)
     r += v                                   # u
-    np.maximum(r, _F32(1e-30), out=r)        # isotropic: u > 0, f = 0 -> (1, 0)
+    np.maximum(r, _const(1e-30, r), out=r)   # isotropic: u > 0, f = 0 -> (1, 0)
     np.divide(f, r, out=q)                   # f / u in [-1, 1]
     np.multiply(q, q, out=m)
     m += _F32(1.0)
@@ -724,18 +726,19 @@ def _singularities_and_gradient(normal, depth, rows, fs, eps, threshold, angle,
     w_c = _min_dot_flat(nx, ny, nz, v, R, m, first=r0 == 0, last=r1 == H)[band]
     _smoothstep(w_c, float(np.cos(0.5 * angle)), float(np.cos(angle)))
     # the gradient, with its padding (and the replicated rows past the image)
+    vf = v.astype(_F32)                        # 0 / 1: multiplying by it is faster than by bools
     g0 = R if r0 > 0 else 0
     g1 = (m - 1) * R if r1 < H else m * R
     gradient_from_normals(nx[g0:g1], ny[g0:g1], nz[g0:g1], foreshortening=fs, eps=eps,
-                          valid=v[g0:g1], out=gp[:, r0 * R + g0:r0 * R + g1])
+                          valid=vf[g0:g1], out=gp[:, r0 * R + g0:r0 * R + g1])
     # the planes
-    vi = v[band]
+    vi = vf[band]
     np.multiply(w_s, vi, out=w_s)
     np.multiply(w_c, vi, out=w_c)
     cc = np.maximum(w_s, w_c)
     np.subtract(_F32(1.0), cc, out=cc)
     cc *= vi
-    for plane, x in ((ws, w_s), (wc, w_c), (c, cc), (valid, vi)):
+    for plane, x in ((ws, w_s), (wc, w_c), (c, cc), (valid, v[band])):
         plane[r0:r1] = x.reshape(n, R)[:, 1:W + 1]
 
 
@@ -851,8 +854,8 @@ def _curvature(gp, c, psize, rows, out):
     mean *= _F32(0.5)
     np.multiply(k1, k2, out=out.gaussian[r0:r1])
     d2 = out.dir2[r0:r1]
-    np.negative(dir1[..., 1], out=d2[..., 0])
-    d2[..., 1] = dir1[..., 0]
+    # dir1 rotated by +90 degrees, (-y, x): i dir1 as complex numbers (exact)
+    np.multiply(dir1.view(np.complex64), np.complex64(1j), out=d2.view(np.complex64))
     t = out.tensor[r0:r1]
     t[..., 0] = e
     t[..., 1] = f
@@ -1048,7 +1051,8 @@ def _smoothstep(x, edge0, edge1, scale=1):
     constants, exactly: the same numbers as dividing first)."""
     x -= _F32(edge0) * _F32(scale)
     x *= _F32(1.0 / (edge1 - edge0)) / _F32(scale)
-    np.clip(x, 0.0, 1.0, out=x)
+    np.maximum(x, _const(0.0, x), out=x)     # clip to [0, 1]
+    np.minimum(x, _const(1.0, x), out=x)
     t = x * x
     x *= _F32(-2.0)
     x += _F32(3.0)

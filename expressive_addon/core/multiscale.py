@@ -98,6 +98,25 @@ C_POWER = 4
 C_FLOOR = 1e-6
 C_CUT = 1e-5
 
+_CONST = {}
+
+
+def const(value, like):
+    """A read-only float32 array of ``value`` with the shape of ``like``
+    (cached): NumPy's maximum, minimum and clip run about three times faster
+    against an array than against a scalar (measured with NumPy 1.26 and
+    2.2 here), for the same numbers."""
+    n = int(np.size(like))
+    key = float(value)
+    a = _CONST.get(key)
+    if a is None or a.size < n:
+        if len(_CONST) > 32:
+            _CONST.clear()
+        a = np.full(max(n, 1 << 16), value, _F32)
+        a.flags.writeable = False
+        _CONST[key] = a
+    return a[:n].reshape(np.shape(like))
+
 
 @dataclass(frozen=True)
 class Plan:
@@ -479,7 +498,7 @@ def _weights(c, lam, work, pool=None):
     H, W = c.shape
     R = W + 2
     a = padded(c[None])
-    np.maximum(a, _F32(0.0), out=a)
+    np.maximum(a, const(0.0, a), out=a)
     np.sqrt(a, out=a)
     sa16 = np.empty_like(a)
     wa16 = np.empty_like(a)
@@ -673,7 +692,7 @@ def _prolong_blend(g, a, t, uc, cc, wgt, inv, shift, H, W, work, pool):
             num, den = pk[:C], pk[C]
             P0, P1 = (r0 + 1) * R, (r1 + 1) * R
             ok = den > _F32(_EPS)
-            np.maximum(den, _F32(_EPS), out=den)     # the same quotients where ok; the rest is gated off
+            np.maximum(den, const(_EPS, den), out=den)     # the same quotients where ok; the rest is gated off
             np.divide(num, den, out=num)
             ok &= a[P0:P1] > 0
             gf = b2[:n * R]
@@ -681,7 +700,8 @@ def _prolong_blend(g, a, t, uc, cc, wgt, inv, shift, H, W, work, pool):
             if gated:
                 wt = t[P0:P1] * _F32(inv)
                 wt += _F32(shift)
-                np.clip(wt, 0.0, 1.0, out=wt)
+                np.maximum(wt, const(0.0, wt), out=wt)     # clip to [0, 1]
+                np.minimum(wt, const(1.0, wt), out=wt)
                 gf *= wt
             elif wgt < 1.0:
                 gf *= _F32(wgt)
@@ -717,7 +737,7 @@ def _restricted(g, c, H, W, pool):
         np.multiply(gi[:, fa:fb], c[fa:fb], out=x[:C])
         x[C] = c[fa:fb]
         q = x[C + 1]
-        np.maximum(c[fa:fb], _F32(C_FLOOR), out=q)
+        np.maximum(c[fa:fb], const(C_FLOOR, q), out=q)
         np.divide(_F32(1.0), q, out=q)
         q *= q
         q *= q                                    # c^-4
