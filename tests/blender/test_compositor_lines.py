@@ -328,3 +328,39 @@ def test_noisy_sphere_contour_is_one_clean_line_through_the_group():
     assert line_metrics.double_lines(alpha, depth) <= 0.02
     old = brushes.profile_ink(contour_profiles(depth), 4.0, threshold=thr)
     assert line_metrics.double_lines(old, depth) > 0.5
+
+
+def _evaluated_nodes(tree):
+    total = 0
+    for node in tree.nodes:
+        if node.bl_idname in ('NodeFrame', 'NodeReroute', 'NodeGroupInput', 'NodeGroupOutput'):
+            continue
+        total += 1
+        if getattr(node, "node_tree", None) is not None:
+            total += _evaluated_nodes(node.node_tree)
+    return total
+
+
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
+def test_line_layer_node_budget():
+    """What a layer costs the compositor (issue 18): a spreading pass reads its
+    four neighbours once each and scores each seed once (45 nodes; it took 88),
+    a layer without paper or interruptions has no noise, and a whole 1080p
+    layer, pencil ridges with five spreading passes included, stays under
+    1,300 evaluated nodes (1,500 to 1,650 before)."""
+    for kind, mode, size, min_length, noise in (("contour", "ink", 3.0, 8, False),
+                                                 ("ridge", "pencil", 6.0, 20, True),
+                                                 ("surface_edge", "ink", 2.0, 8, False)):
+        steps = 50 if kind == "surface_edge" else 0
+        params = groups.lines_params(kind, 4, steps, "fixed", mode, (1080, 1920), min_length=min_length,
+                                     size=size, noise=noise)
+        tree = groups.lines_group(params)
+        passes = [n.node_tree for n in tree.nodes
+                  if getattr(n, "node_tree", None) is not None and "Ink Spread" in n.node_tree.name]
+        assert len(passes) == params["spread_passes"] > 0
+        for g in passes:
+            assert sum(n.bl_idname == 'CompositorNodeTranslate' for n in g.nodes) == 4
+            assert _evaluated_nodes(g) <= 45
+        noises = sum(n.bl_idname == 'ShaderNodeTexNoise' for n in tree.nodes)
+        assert noises == (2 if noise else 0)
+        assert _evaluated_nodes(tree) < 1300, (kind, _evaluated_nodes(tree))
