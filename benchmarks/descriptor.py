@@ -10,6 +10,9 @@ count it prints
 * ms/MP/it  (ms(I) - ms(0)) / megapixels / I: the cost of one diffusion step;
 * x copy  ms divided by one ``np.copyto`` of a (2, H, W) float32 array (the
           gradient's size) timed in the same run: a bandwidth floor;
+* cpu ms  (``--scales``) best CPU time of the process per call (user +
+          system, all threads): on a machine other jobs share it moves less
+          than the wall time;
 * peak MB tracemalloc peak of NumPy allocations during one call (inputs not
           counted).
 """
@@ -25,6 +28,11 @@ if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 import numpy as np  # noqa: E402
+
+try:
+    import resource  # noqa: E402
+except ImportError:         # not on Windows: no CPU times there
+    resource = None
 
 from expressive_addon.core import descriptor  # noqa: E402
 
@@ -111,15 +119,41 @@ def main():
         print(f"{'':>10} copyto (2,{h},{w}) float32: {t_copy:.2f} ms")
 
 
+def best_cpu(fn, repeat):
+    """(best wall ms, best CPU ms of this process, user + system) over the
+    repeats, after one warm-up call. CPU time counts every thread, so on a
+    machine shared with other jobs it moves less than the wall time."""
+    def used():
+        if resource is None:
+            return float("nan")
+        r = resource.getrusage(resource.RUSAGE_SELF)
+        return r.ru_utime + r.ru_stime
+
+    fn()
+    wall, cpu = [], []
+    for _ in range(repeat):
+        c0 = used()
+        t0 = time.perf_counter()
+        fn()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(used() - c0)
+    return min(wall) * 1e3, min(cpu) * 1e3
+
+
 def scales(args):
     """Descriptor time at scales given as fractions of the frame height: the
     multiscale form (the default) beside the explicit one and np.copyto, and
-    the multiscale plan's levels and steps."""
+    the multiscale plan's levels and steps; then the 2160p / 1080p ratio and
+    the issue 18 goals (1080p within 200 ms at every scale, 2160p within 4.5
+    times 1080p)."""
     from expressive_addon.core import multiscale
     kw = {} if args.workers is None else {"workers": args.workers}
-    print(f"numpy {np.__version__}, {os.cpu_count()} CPUs, best of {args.repeat}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"numpy {np.__version__}, {os.cpu_count()} CPUs, workers {args.workers or 'default'}, "
+          f"best of {args.repeat}, load average {load:.2f} at the start")
     print(f"{'size':>10} {'scale':>6} {'N':>6} {'levels':>6} {'steps':>5} {'multi ms':>9} "
-          f"{'explicit ms':>11} {'x copy':>7}")
+          f"{'cpu ms':>7} {'explicit ms':>11} {'x copy':>7}")
+    times = {}
     for w, h in ((1920, 1080), (3840, 2160)):
         n, depth = scene(h, w)
         src = np.ones((2, h, w), np.float32)
@@ -128,13 +162,20 @@ def scales(args):
         for scale in (0.0025, 0.005, 0.01, 0.02, 0.03):
             N = descriptor.iterations_for_scale(scale, h)
             pl = multiscale.plan(N, shape=(h, w))
-            tm = best(lambda: descriptor.compute(n, depth, iterations=N, **kw), max(1, args.repeat // 2))
+            tm, cm = best_cpu(lambda: descriptor.compute(n, depth, iterations=N, **kw), args.repeat)
+            times[h, scale] = tm
             te = float("nan")
             if not args.no_explicit:
                 te = best(lambda: descriptor.compute(n, depth, iterations=N, method="explicit", **kw), 0)
             print(f"{w:>5}x{h:<4} {scale * 100:>5.2f}% {N:>6} {pl.levels:>6} {pl.steps:>5} {tm:>9.0f} "
-                  f"{te:>11.0f} {tm / t_copy:>7.0f}", flush=True)
+                  f"{cm:>7.0f} {te:>11.0f} {tm / t_copy:>7.0f}", flush=True)
         print(f"{'':>10} copyto (2,{h},{w}) float32: {t_copy:.2f} ms")
+    ratio = [times[2160, s] / times[1080, s] for s in (0.0025, 0.005, 0.01, 0.02, 0.03)]
+    worst = max(times[1080, s] for s in (0.0025, 0.005, 0.01, 0.02, 0.03))
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"2160p / 1080p: {min(ratio):.2f}-{max(ratio):.2f}x; load average {load:.2f} at the end")
+    print(f"goal: 1080p <= 200 ms at every scale: {worst:.0f} ms, {'met' if worst <= 200 else 'not met'}; "
+          f"2160p <= 4.5x 1080p: {max(ratio):.2f}x, {'met' if max(ratio) <= 4.5 else 'not met'}")
 
 
 def fidelity(args):
