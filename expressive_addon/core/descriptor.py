@@ -22,8 +22,10 @@ every output field; use ``Descriptor.valid``.
 
 Pure NumPy, float32 end to end; no ``bpy``. :func:`compute` works on bands of
 rows (3x3 stencils need one row of halo) so that its temporaries stay in cache,
-and spreads them over threads (NumPy releases the GIL in its loops); results do
-not depend on the number of threads.
+each band padded by one replicated pixel and flattened so that a neighbour is a
+fixed offset and every NumPy operation one contiguous loop, and spreads them
+over threads (NumPy releases the GIL in its loops); results do not depend on
+the number of threads, bit for bit.
 """
 
 from __future__ import annotations
@@ -190,11 +192,15 @@ def compute(
     crease, and background never takes part.
 
     Memory: the outputs are 16 float32 planes plus a bool plane (about 135 MB
-    at 1920x1080); the working set adds the gradient being diffused and the
-    two edge-conductance planes (4 planes, 33 MB), the importance counts
-    (int32) when given, and per-thread band buffers of a few MB. Measured
+    at 1920x1080); the working set adds the gradient, padded (2 planes), and
+    while it diffuses the multiscale form's products and the finest level's
+    weights (5 planes more, a quarter of that per coarser level; the explicit
+    form: two edge-conductance planes and the int32 importance counts), the
+    importance when given, and per-thread band buffers of a few MB. Measured
     peak of NumPy allocations at 1920x1080 (``benchmarks/descriptor.py``,
-    tracemalloc): 154 MB, of which 135 MB are the returned arrays.
+    tracemalloc): 157 MB at 0, 10 and 30 steps, of which 135 MB are the
+    returned arrays (the diffusion's buffers are freed before those are
+    made).
     """
     normal, depth = _check_maps(normal, depth)
     H, W = depth.shape
