@@ -17,9 +17,10 @@ contour          |grad depth| / mean depth of the frame (a relative depth
                  step per pixel: 0.1 is a 10 % jump between neighbours)
 surface_edge     |g_n| (change of the normal's slope per pixel)
 luminance_edge   |grad luminance| per pixel, luminance in [0, 1]
-ridge, valley    k_max, -k_min of the descriptor (1 / pixel, or 1 / world
-                 unit when the descriptor is in world units)
-inflection       |grad mean curvature|
+ridge, valley    k_max, -k_min of the descriptor (1 / pixel at 100 %: times
+                 ``pixel_scale``; or 1 / world unit when the descriptor is in
+                 world units)
+inflection       |grad mean curvature| (1 / pixel^2 at 100 %)
 ===============  ==========================================================
 
 ``height_scale`` is the height at which a line is at full strength (pencil
@@ -219,7 +220,11 @@ class FrameInputs:
                 resolution percentage / 100). The layers' sizes in pixels (brush
                 size, pencil softness, wobble, minimum length) and their diffusion
                 steps are defined at 100 % and follow it, so a 50 % preview shows
-                the same lines as the final frame, only smaller.
+                the same lines as the final frame, only smaller. Curvature
+                heights (ridges, valleys, inflections) are per pixel at 100 %
+                too, unless ``world_units``.
+    world_units True when the descriptor's curvatures are per world unit
+                (``pixel_size`` given): they do not change with the resolution.
     keep_profiles  True: :func:`profiles_of` keeps each line definition's
                 profiles on this object, so the raster layer and its vector
                 tracing (``--svg``) compute them once (about 50 MB per layer
@@ -234,6 +239,7 @@ class FrameInputs:
     anchor: np.ndarray = None
     video: bool = False
     pixel_scale: float = 1.0
+    world_units: bool = False
     keep_profiles: bool = False
     profiles_cache: dict = field(default_factory=dict, repr=False, compare=False)
 
@@ -303,6 +309,10 @@ def _feature(spec, inp):
                                   iterations=iterations)
     else:
         h, theta = lines.features(kind, descriptor=inp.get_descriptor(), iterations=iterations)
+        # Curvatures are per pixel: measured in pixels at 100 %, the same lines
+        # are drawn at any resolution percentage (a frame at 200 % halves them).
+        if not inp.world_units:
+            h = h * _F32(_pixel_scale(inp) ** (2 if kind == "inflection" else 1))
     return h.astype(_F32), theta
 
 

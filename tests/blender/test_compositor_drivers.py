@@ -125,3 +125,30 @@ def test_noise_is_built_for_paper_or_interruptions_and_for_their_keyframes():
     setup.sync(sc)
     ln = _node(sc, "lines")
     assert noise_nodes(ln) == 2 and setup._our_driver(ln.inputs["Paper"]) is not None
+
+
+@pytest.mark.skipif(not groups.lines_supported(), reason="Blender 5.x compositor lines")
+def test_a_200_percent_render_draws_the_python_stage_widths():
+    """At 200 % the group is built for the 200 % frame (its Reference Height),
+    so the sizes written are the 100 % sizes doubled, as the Python stage
+    draws them (FrameInputs.pixel_scale 2), and the curvature heights are
+    measured per pixel at 100 % (Reference Ratio 2). Before, a 200 % render
+    drew the 100 % width in pixels: half the Python stage's."""
+    sc = _scene()
+    sc.animation_data_clear()
+    layer = sc.expressive.line_layers[0]
+    layer.size, layer.pencil_sigma = 3.0, 1.5
+    sc.render.resolution_percentage = 200
+    setup.setup(sc)
+    ln = _node(sc, "lines")
+    assert ln.inputs["Reference Height"].default_value == pytest.approx(96)
+    assert ln.inputs["Reference Ratio"].default_value == pytest.approx(2.0)
+    assert ln.inputs["Size"].default_value == pytest.approx(6.0)
+    assert ln.inputs["Softness"].default_value == pytest.approx(3.0)
+    assert ln.inputs["Minimum Length"].default_value == pytest.approx(2.0 * layer.min_length)
+    sc.render.resolution_percentage = 50          # built at 100 %: the group halves them
+    setup.sync(sc)
+    ln = _node(sc, "lines")
+    assert ln.inputs["Reference Height"].default_value == pytest.approx(48)
+    assert ln.inputs["Size"].default_value == pytest.approx(3.0)
+    assert ln.inputs["Reference Ratio"].default_value == pytest.approx(1.0)

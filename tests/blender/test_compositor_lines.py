@@ -364,3 +364,29 @@ def test_line_layer_node_budget():
         noises = sum(n.bl_idname == 'ShaderNodeTexNoise' for n in tree.nodes)
         assert noises == (2 if noise else 0)
         assert _evaluated_nodes(tree) < 1300, (kind, _evaluated_nodes(tree))
+
+
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
+def test_curvature_heights_are_per_pixel_at_100_percent():
+    """Ridge heights are curvatures per pixel of the frame at 100 %, as the
+    Python stage measures them (FrameInputs.pixel_scale): a 50 % preview of
+    the group's Reference Height halves the frame's per-pixel curvature back,
+    a 200 % render (Reference Ratio 2) doubles it, so the same lines pass the
+    same threshold at every percentage (issue 18, item 5)."""
+    n, depth, img = _scene_maps()
+    desc, p = _reference("ridge", n, depth, img, 0, 4)
+    inputs = {"Normal": n, "Depth": depth, "Image": img, "k1": desc.k1, "k2": desc.k2,
+              "Direction 1": np.dstack([desc.dir1, np.zeros((H, W), np.float32)]),
+              "Mean": desc.mean, "Conductance": desc.conductance, "Silhouette": desc.silhouette,
+              "Valid": desc.valid.astype(np.float32)}
+    for ref_h, ratio, factor in ((0.0, 1.0, 1.0), (2.0 * H, 1.0, 0.5), (float(H), 2.0, 2.0)):
+        res = ce.evaluate(groups.LINES, inputs, ["Height", "Profile Valid"], size=(W, H), camera=True,
+                          params=groups.lines_params("ridge", 4, 0, shape=(H, W)),
+                          values={"Reference Height": ref_h, "Reference Ratio": ratio})
+        both = (res["Profile Valid"] > 0.5) & p.valid
+        inner = np.zeros_like(both)
+        inner[B] = True
+        both &= inner
+        assert both.sum() > 50
+        hr = float(np.abs(p.height).max())
+        assert np.abs(res["Height"] - factor * p.height)[both].max() < 1e-3 * hr, factor

@@ -300,7 +300,7 @@ def _scene_maps(f):
     return n.astype(np.float32), depth.astype(np.float32)
 
 
-@pytest.mark.parametrize("kind", ["contour"])
+@pytest.mark.parametrize("kind", ["contour", "ridge", "valley"])
 def test_line_masks_hold_across_resolution_percentages(kind):
     """Issue 18: the same scene at 50 %, 100 % and 200 %, its layer drawn with
     scales and sizes given at 100 %: the ink masks, brought onto the 100 %
@@ -308,8 +308,11 @@ def test_line_masks_hold_across_resolution_percentages(kind):
     block is), agree with 100 % (IoU >= 0.8 at 200 % after a 1 px dilation:
     a line a pixel wide may sit a pixel aside; >= 0.7 at 50 %, where the
     2 px line is 1 px wide: the explicit form gives the same 0.75), with no
-    step cap at 200 %. (Ridges are not tested here: their threshold is in
-    1/pixel, so it does not follow the resolution; see the session note.)"""
+    step cap at 200 %. Ridges and valleys too: their heights (curvatures,
+    per pixel) are measured in pixels at 100 % (FrameInputs.pixel_scale):
+    at 200 % ridges give 0.85 and valleys 0.86, where the heights per pixel
+    of the frame gave 0.14 and 0.04; at 50 % their 1 px lines on the bumps
+    give 0.64 and 0.71 either way, hence a goal of 0.6 there.)"""
     from expressive_addon.core import line_layers
     masks = {}
     for f in (0.5, 1.0, 2.0):
@@ -330,7 +333,7 @@ def test_line_masks_hold_across_resolution_percentages(kind):
 
     def dil(x):
         return x | np.roll(x, 1, 0) | np.roll(x, -1, 0) | np.roll(x, 1, 1) | np.roll(x, -1, 1)
-    for f, goal in ((0.5, 0.7), (2.0, 0.8)):
+    for f, goal in ((0.5, 0.7 if kind == "contour" else 0.6), (2.0, 0.8)):
         m = masks[f]
         iou = (dil(base) & dil(m)).sum() / max((dil(base) | dil(m)).sum(), 1)
         assert iou >= goal, (kind, f, iou)

@@ -325,15 +325,16 @@ def layer_values(scene, layer):
                                  noise=uses_noise(scene, layer))
     ref = spec.reference_height
     values = {"Iterations": float(params["steps"]), "Reference Height": float(h),
+              "Reference Ratio": ratio,
               "Threshold": float(spec.threshold) * ref,
               "Strong": max(float(spec.strong), float(spec.threshold)) * ref,
               "Minimum Length": float(layer.min_length) * ratio,
-              "Size": float(layer.size), "Colour": _linear(layer.color) + [1.0],
+              "Size": float(layer.size) * ratio, "Colour": _linear(layer.color) + [1.0],
               "Ramp Low Colour": _linear(layer.ramp_low) + [1.0],
               "Ramp High Colour": _linear(layer.ramp_high) + [1.0],
               "Ramp Low": float(spec.threshold) * ref, "Ramp High": ref,
               "Opacity": float(layer.opacity), "Height Scale": ref,
-              "Softness": float(layer.pencil_sigma), "Interruptions": float(layer.interruptions),
+              "Softness": float(layer.pencil_sigma) * ratio, "Interruptions": float(layer.interruptions),
               "Paper": float(layer.paper), "Noise Scale": float(layer.noise_scale),
               "Seed": float(layer.seed)}
     return params, values
@@ -346,10 +347,11 @@ def layer_drivers(scene, layer, index):
     source) and the colours (converted to scene-linear) are not driven: they
     take the value of the frame set-up last synced."""
     ref = layer.to_spec().reference_height
+    ratio = _build_size(scene)[1] / float(_height_100(scene))   # px at 100 % -> at Reference Height
     base = "expressive.line_layers[%d]." % index
-    return {"Size": (base + "size", 1.0), "Opacity": (base + "opacity", 1.0),
+    return {"Size": (base + "size", ratio), "Opacity": (base + "opacity", 1.0),
             "Threshold": (base + "threshold", ref), "Ramp Low": (base + "threshold", ref),
-            "Softness": (base + "pencil_sigma", 1.0), "Interruptions": (base + "interruptions", 1.0),
+            "Softness": (base + "pencil_sigma", ratio), "Interruptions": (base + "interruptions", 1.0),
             "Paper": (base + "paper", 1.0), "Noise Scale": (base + "noise_scale", 1.0),
             "Seed": (base + "seed", 1.0)}
 

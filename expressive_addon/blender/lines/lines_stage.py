@@ -181,7 +181,8 @@ def frame_inputs(p, settings, warnings=None, descriptor=None, matrices=None):
         def descriptor():
             return descriptor_frames.compute(p, settings.descriptor, backend='NUMPY')
     return FrameInputs(normal=p.normal, depth=p.depth, luminance=luminance, color=display,
-                       descriptor=descriptor, anchor=anchor, pixel_scale=settings.pixel_scale)
+                       descriptor=descriptor, anchor=anchor, pixel_scale=settings.pixel_scale,
+                       world_units=settings.descriptor.units == 'WORLD')
 
 
 def draw(inputs, settings, progress=None):
