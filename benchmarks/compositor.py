@@ -60,6 +60,7 @@ import expressive_addon  # noqa: E402
 from expressive_addon.blender import compat
 from expressive_addon.blender.passes_io import passes
 from expressive_addon.blender.compositor import groups, setup
+from expressive_addon.blender.nodes import node_builder
 from expressive_addon.core import descriptor, line_layers  # noqa: E402
 
 
@@ -218,18 +219,6 @@ def _render_without_addon(blend, repeat, tmp):
     return float(r.stdout.split("EXPRESSIVE_TIME")[1].split()[0])
 
 
-def count_nodes(tree):
-    """Nodes the compositor evaluates in ``tree``: each group node counted with its contents."""
-    total = 0
-    for node in tree.nodes:
-        if node.bl_idname in ('NodeFrame', 'NodeReroute', 'NodeGroupInput', 'NodeGroupOutput'):
-            continue
-        total += 1
-        if getattr(node, "node_tree", None) is not None:
-            total += count_nodes(node.node_tree)
-    return total
-
-
 def presets_main(args):
     import tempfile
     from expressive_addon.blender.pipeline import presets as bl_presets
@@ -274,7 +263,7 @@ def presets_main(args):
                     bl_presets.apply(scene, preset, form='DEFERRED')
                     setup.setup(scene)
                     tree = compat.compositor_tree(scene)
-                    nodes = count_nodes(tree)
+                    nodes = node_builder.evaluated_nodes(tree)
                     blend = os.path.join(tmp, "preset.blend")
                     bpy.ops.wm.save_as_mainfile(filepath=blend, copy=True)
                     added = _render_without_addon(blend, args.repeat, tmp) - base

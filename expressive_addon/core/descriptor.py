@@ -331,6 +331,22 @@ def silhouette_weight(depth, valid, threshold=DEFAULT_SILHOUETTE_THRESHOLD, *, n
     return ws
 
 
+def _pair_dot(nx, ny, nz, bg, a, b, t, t2):
+    """``n[a] . n[b]`` into ``t`` (``t2`` scratch), for the pixel pairs at
+    index ``a`` and ``b``; at least 1 where either is background (``bg``, or
+    None when there is none): a pair with background is no crease (it is a
+    silhouette)."""
+    np.multiply(nx[a], nx[b], out=t)
+    np.multiply(ny[a], ny[b], out=t2)
+    t += t2
+    np.multiply(nz[a], nz[b], out=t2)
+    t += t2
+    if bg is not None:
+        np.maximum(t, bg[a], out=t)
+        np.maximum(t, bg[b], out=t)
+    return t
+
+
 def crease_weight(nx, ny, nz, valid, angle=DEFAULT_CREASE_ANGLE):
     """Step 2: wc in [0, 1] from the largest dihedral angle between n(p) and
     its valid 3x3 neighbours; a smoothstep in cosine from ``cos(angle / 2)``
@@ -348,15 +364,7 @@ def crease_weight(nx, ny, nz, valid, angle=DEFAULT_CREASE_ANGLE):
         b = _shift_slices(H, W, dr, dc, first=False)
         if a is None:
             continue
-        t, t2 = tmp[a], tmp2[a]
-        np.multiply(nx[a], nx[b], out=t)
-        np.multiply(ny[a], ny[b], out=t2)
-        t += t2
-        np.multiply(nz[a], nz[b], out=t2)
-        t += t2
-        if any_bg:      # a pair with background is no crease (it is a silhouette)
-            np.maximum(t, bg[a], out=t)
-            np.maximum(t, bg[b], out=t)
+        t = _pair_dot(nx, ny, nz, bg if any_bg else None, a, b, tmp[a], tmp2[a])
         np.minimum(mindot[a], t, out=mindot[a])
         np.minimum(mindot[b], t, out=mindot[b])
     del tmp, tmp2
@@ -810,14 +818,8 @@ def _min_dot_flat(nx, ny, nz, v, R, m, first, last):
         if q1 <= q0:
             continue
         a, b = slice(q0, q1), slice(q0 + off, q1 + off)
-        t = np.multiply(nx[a], nx[b])
-        t2 = np.multiply(ny[a], ny[b])
-        t += t2
-        np.multiply(nz[a], nz[b], out=t2)
-        t += t2
-        if any_bg:      # a pair with background is no crease (it is a silhouette)
-            np.maximum(t, bg[a], out=t)
-            np.maximum(t, bg[b], out=t)
+        t = _pair_dot(nx, ny, nz, bg if any_bg else None, a, b,
+                      np.empty(q1 - q0, _F32), np.empty(q1 - q0, _F32))
         for col in bad:                     # q0 is a row start: t[col::R] is that column
             t[col::R] = 2.0
         np.minimum(mindot[a], t, out=mindot[a])

@@ -202,7 +202,7 @@ def test_node_count_stays_flat_as_the_scale_grows():
         H, W = 4320, 7680
         N = descriptor.iterations_for_scale(scale, H)
         tree = node_builder.ensure_group(GROUP, params=_params(N, (H, W)))
-        counts.append((N, _count_nodes(tree)))
+        counts.append((N, node_builder.evaluated_nodes(tree)))
     assert counts[-1][0] > 30000
     assert all(c < 1500 for _, c in counts), counts
     assert counts[-1][1] < 2 * counts[0][1], counts

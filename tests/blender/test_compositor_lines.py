@@ -27,6 +27,7 @@ bpy = pytest.importorskip("bpy")
 import compositor_eval as ce  # noqa: E402
 from expressive_addon.blender import compat
 from expressive_addon.blender.compositor import groups
+from expressive_addon.blender.nodes import node_builder
 from expressive_addon.core import brushes, descriptor, line_gather, line_layers, line_metrics, lines  # noqa: E402
 
 W, H = 64, 48
@@ -330,17 +331,6 @@ def test_noisy_sphere_contour_is_one_clean_line_through_the_group():
     assert line_metrics.double_lines(old, depth) > 0.5
 
 
-def _evaluated_nodes(tree):
-    total = 0
-    for node in tree.nodes:
-        if node.bl_idname in ('NodeFrame', 'NodeReroute', 'NodeGroupInput', 'NodeGroupOutput'):
-            continue
-        total += 1
-        if getattr(node, "node_tree", None) is not None:
-            total += _evaluated_nodes(node.node_tree)
-    return total
-
-
 @pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
 def test_line_layer_node_budget():
     """What a layer costs the compositor (issue 18): a spreading pass reads its
@@ -360,10 +350,10 @@ def test_line_layer_node_budget():
         assert len(passes) == params["spread_passes"] > 0
         for g in passes:
             assert sum(n.bl_idname == 'CompositorNodeTranslate' for n in g.nodes) == 4
-            assert _evaluated_nodes(g) <= 45
+            assert node_builder.evaluated_nodes(g) <= 45
         noises = sum(n.bl_idname == 'ShaderNodeTexNoise' for n in tree.nodes)
         assert noises == (2 if noise else 0)
-        assert _evaluated_nodes(tree) < 1300, (kind, _evaluated_nodes(tree))
+        assert node_builder.evaluated_nodes(tree) < 1300, (kind, node_builder.evaluated_nodes(tree))
 
 
 @pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")

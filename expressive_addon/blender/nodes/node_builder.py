@@ -333,6 +333,24 @@ def bind_images():
     return sorted(missing)
 
 
+#: Node types that cost nothing when a tree is evaluated (layout and group sockets).
+LAYOUT_NODES = ('NodeFrame', 'NodeReroute', 'NodeGroupInput', 'NodeGroupOutput')
+
+
+def evaluated_nodes(tree):
+    """The nodes Blender evaluates for ``tree``: every node but frames,
+    reroutes and group sockets, each group node counted with its contents
+    (issue 18's cost measure)."""
+    total = 0
+    for node in tree.nodes:
+        if node.bl_idname in LAYOUT_NODES:
+            continue
+        total += 1
+        if getattr(node, "node_tree", None) is not None:
+            total += evaluated_nodes(node.node_tree)
+    return total
+
+
 def _group_node_type(tree):
     return {"ShaderNodeTree": "ShaderNodeGroup", "CompositorNodeTree": "CompositorNodeGroup",
             "GeometryNodeTree": "GeometryNodeGroup"}[tree.bl_idname]
