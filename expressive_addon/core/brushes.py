@@ -833,10 +833,9 @@ def profile_gathered(profiles: Profiles, mode="pencil", size=3.0, *, height_scal
     sqrt(|p''|) clipped to [0.5, sigma_max]) at distance t from it: the
     cross-section's pixels, one per pixel of line. Evaluated by the midpoint
     rule on ``taps`` points across the brush, then tone mapped (min(1, I)),
-    times ``opacity``. The compositor's lines group computes it for the
-    airbrush on the kept lines (:func:`core.line_gather.kept`), and for the
-    pencil at the distance to the nearest kept skeleton point
-    (:func:`core.line_gather.pencil`); a compositor gathers where
+    times ``opacity``. The compositor's lines group computes it at the
+    distance to the nearest kept skeleton point (:func:`core.line_gather.pencil`,
+    :func:`core.line_gather.airbrush`); a compositor gathers where
     :func:`render` scatters, and along a line the two agree up to the pixel
     sampling of the sum."""
     if mode not in ("pencil", "airbrush"):

@@ -109,7 +109,7 @@ from .lines import Profiles
 
 __all__ = ["BAND", "CENTRE", "MAX_LEVELS", "MAX_PASSES", "chain_levels", "chain_reach",
            "spread_passes", "pencil_reach", "on_line", "chain", "kept", "seeds", "spread", "ink",
-           "pencil"]
+           "pencil", "airbrush_sigma", "airbrush"]
 
 _F32 = np.float32
 
@@ -348,4 +348,42 @@ def pencil(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_lengt
                     direction=np.zeros(h.shape + (2,), _F32), valid=has)
     alpha = profile_gathered(near, "pencil", size, height_scale=height_scale,
                              pencil_sigma=pencil_sigma, min_height=0.0, opacity=opacity)
+    return alpha, seed
+
+
+def airbrush_sigma(profiles: Profiles, sigma_scale=1.0, sigma_max=8.0):
+    """The airbrush's cross-section width of each pixel's profile (as
+    :func:`brushes.profile_gathered`): ``sigma_scale / sqrt(|p''|)`` clipped
+    to [0.5, ``sigma_max``] (float32)."""
+    with np.errstate(divide="ignore"):
+        sig = _F32(sigma_scale) / np.sqrt(np.abs(np.asarray(profiles.curvature, _F32)))
+    return np.clip(np.where(np.isfinite(sig), sig, _F32(sigma_max)), 0.5, sigma_max).astype(_F32)
+
+
+def airbrush(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_length=0.0,
+             sigma_scale=1.0, sigma_max=8.0, opacity=1.0, levels=None, passes=None):
+    """``(alpha, seed)``: the airbrush weight the compositor draws for a
+    layer, as :func:`pencil` draws the pencil: the kept lines' seeds, which
+    carry their profile's width (:func:`airbrush_sigma`, at least 0.5 px, in
+    place of the height: it marks a seed as well), spread over the brush
+    (``passes`` defaults to :func:`spread_passes` of ``size``), and each
+    pixel's cross-section weight at its distance to the nearest skeleton
+    point with that width. Before, each pixel gathered its own profile's
+    weight, so the airbrush stopped where the profiles end, inside the
+    Python stage's splat."""
+    keep = kept(profiles, threshold, strong, min_length, levels=levels)
+    off, dx, dy = _planes(profiles)
+    sig = airbrush_sigma(profiles, sigma_scale, sigma_max)
+    seed = (np.where(keep, off * dx, 0).astype(_F32), np.where(keep, off * dy, 0).astype(_F32),
+            np.where(keep, sig, 0).astype(_F32))
+    seed = spread(seed, spread_passes(size) if passes is None else passes)
+    rx, ry, s = seed
+    has = s > 0
+    # profile_gathered takes the width from the curvature: give it the one of that width
+    curv = np.where(has, (_F32(sigma_scale) / np.maximum(s, _F32(0.5))) ** 2, 0).astype(_F32)
+    near = Profiles(offset=np.sqrt(rx * rx + ry * ry).astype(_F32), height=has.astype(_F32),
+                    curvature=curv, step=np.ones_like(s),
+                    direction=np.zeros(s.shape + (2,), _F32), valid=has)
+    alpha = profile_gathered(near, "airbrush", size, sigma_scale=sigma_scale, sigma_max=sigma_max,
+                             min_height=0.0, min_curvature=0.0, opacity=opacity)
     return alpha, seed

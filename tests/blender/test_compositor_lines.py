@@ -176,11 +176,11 @@ def test_ramp_colour_follows_the_profile_height():
 def test_pencil_and_airbrush_are_gathered(mode):
     """Pencil weights as line_gather.pencil (eq. 8.1's cross-section weight at
     the distance to the nearest kept skeleton point, with that line's
-    height), airbrush weights as brushes.profile_gathered of the pixel's own
-    profile, on the kept lines. Pencil is close to the splatting renderer
-    (mean difference under 0.2 where either draws); the airbrush's spread is
-    cut where the profiles end (k px from the skeleton), so it lies inside
-    the splat's."""
+    height), airbrush weights as line_gather.airbrush (the same, with the
+    seed carrying its profile's width). Both are close to the splatting
+    renderer (mean difference under 0.2 where either draws); the airbrush
+    nearer than the own-profile gather it replaces, which was cut where the
+    profiles end."""
     n, depth, img = _scene_maps()
     desc, p = _reference("ridge", n, depth, img, 0, 4)
     hs = float(np.percentile(p.height[p.valid], 90))
@@ -197,23 +197,23 @@ def test_pencil_and_airbrush_are_gathered(mode):
     if mode == "pencil":
         ref, _seed = line_gather.pencil(p, 3.0, min_length=8.0, height_scale=hs, pencil_sigma=1.2)
     else:
-        ref = brushes.profile_gathered(p, mode, 3.0, **kw) * keep
+        ref, _seed = line_gather.airbrush(p, 3.0, min_length=8.0, sigma_scale=0.15)
+        own = brushes.profile_gathered(p, mode, 3.0, **kw) * keep      # the old, own-profile form
     assert ref.max() > 0.5
     # the frame's edge differs (see the module doc); a pencil line spreads that difference
     # as far as it reaches (4 px), so its border is that much wider; and where two seeds are
     # about as near, float rounding may pick the other line, whose height sets the weight
-    if mode == "pencil":
-        border = 2 + int(np.ceil(line_gather.pencil_reach(3.0, 1.2)))
-        assert _mostly_within(np.abs(res["Layer.A"] - ref), share=0.01, border=border)
-    else:
-        assert _mostly_within(np.abs(res["Layer.A"] - ref))
+    border = 2 + int(np.ceil(line_gather.pencil_reach(3.0, 1.2) if mode == "pencil" else 2.0))
+    assert _mostly_within(np.abs(res["Layer.A"] - ref), share=0.01, border=border)
     import dataclasses
     splat = brushes.render(dataclasses.replace(p, valid=p.valid & keep), mode, size=3.0, **kw)[..., 3]
-    if mode == "pencil":
-        on = (ref > 0.3) | (splat > 0.3)
-        assert np.abs(ref - splat)[on].mean() < 0.2
-    else:   # the airbrush's wide spread reaches beyond the profiles (k px): the gathered form is inside it
-        assert ((splat > 0.3)[ref > 0.3]).mean() > 0.95
+    on = (ref > 0.3) | (splat > 0.3)
+    assert np.abs(ref - splat)[on].mean() < 0.2
+    if mode == "airbrush":      # from the nearest skeleton point, nearer the splat than the own profile
+        on_own = (own > 0.3) | (splat > 0.3)
+        print("airbrush vs splat: spread %.3f, own profile %.3f" % (
+            np.abs(ref - splat)[on].mean(), np.abs(own - splat)[on_own].mean()))
+        assert np.abs(ref - splat)[on].mean() < np.abs(own - splat)[on_own].mean()
 
 
 @pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")

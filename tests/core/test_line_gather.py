@@ -204,3 +204,24 @@ def test_flat_pixels_carry_the_line_but_do_not_draw():
     assert ref[p.valid].all()
     alpha, _ = lg.ink(p, 3.0, threshold=0.1, strong=0.5, min_length=15)
     assert alpha[20, 22:39].min() > 0.8           # one line, no gap (the neighbours cover)
+
+
+def test_airbrush_reaches_across_the_brush_from_the_nearest_skeleton():
+    """The airbrush draws like the pencil, from the nearest kept skeleton
+    point (the seed carries its profile's width): rows that have no profile
+    of their own, 2-3 px from the line, get the cross-section weight of
+    their distance, the same on both sides, where the own-profile gather
+    (the compositor's form before) drew nothing."""
+    p = _segment(reach=1.0)
+    alpha, seed = lg.airbrush(p, 6.0, sigma_scale=1.0)
+    own = brushes.profile_gathered(p, "airbrush", 6.0, sigma_scale=1.0)
+    col = 30
+    for d in (2, 3):
+        above, below = alpha[20 - d, col], alpha[20 + d + 1, col]     # 2.3-3.7 px from row 20.3
+        assert own[20 - d, col] == 0 and own[20 + d + 1, col] == 0
+        assert above > 0.05 and below > 0.05
+    # the weight at a distance is the cross-section weight of that distance: the same as the
+    # own-profile form where a pixel has its profile
+    on = p.valid & (np.abs(p.offset) < 1)
+    assert np.abs(alpha - own)[on].max() < 1e-4
+    assert np.all(seed[2][alpha > 0] >= 0.5)          # seeds carry widths (>= 0.5 px)

@@ -108,7 +108,7 @@ def lines_params(kind, samples=4, steps=0, colour="fixed", mode="ink", shape=Non
         "pyramid": pyramid_params(multiscale.plan(steps, shape=shape)), "shape": shape,
         "sobel_compat": 0 if compat.IS_5 else 1,
         "chain_levels": levels, "chain_reach": line_gather.chain_reach(levels),
-        "spread_passes": line_gather.spread_passes(size) if mode in ("ink", "pencil") else 0,
+        "spread_passes": line_gather.spread_passes(size),
         "noise": bool(noise),
     }
 
