@@ -172,6 +172,29 @@ def test_ramp_colour_follows_the_profile_height():
 
 
 @pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
+def test_airbrush_ramp_colour_is_its_skeleton_height():
+    """An airbrush's pixels without a profile of their own (its spread from
+    the nearest skeleton point) take the ramp colour of the height at that
+    skeleton point, not the Low colour of an empty profile."""
+    n, depth, img = _scene_maps()
+    desc, p = _reference("contour", n, depth, img, 0, 4)
+    lo, hi = 0.002, 0.02
+    res = ce.evaluate(groups.LINES, {"Depth": depth, "Image": img, "Silhouette": desc.silhouette},
+                      ["Layer.R", "Layer.B", "Layer.A"], size=(W, H), camera=True,
+                      params=groups.lines_params("contour", 4, 0, "ramp", "airbrush", size=4.0),
+                      values={"Size": 4.0, "Ramp Low Colour": [1.0, 0.0, 0.0, 1.0],
+                              "Ramp High Colour": [0.0, 0.0, 1.0, 1.0], "Ramp Low": lo, "Ramp High": hi,
+                              "Sigma Scale": 0.3, "Minimum Length": 8.0, "Reference Height": float(H)})
+    a = res["Layer.A"]
+    fringe = (a > 0.1) & ~p.valid
+    fringe[:3] = fringe[-3:] = False
+    fringe[:, :3] = fringe[:, -3:] = False
+    assert fringe.sum() > 20
+    t = res["Layer.B"][fringe] / a[fringe]          # 0: the Low colour, 1: the High
+    assert (t > 0.5).mean() > 0.2
+
+
+@pytest.mark.skipif(not compat.IS_5, reason="Blender 5.x compositor")
 @pytest.mark.parametrize("mode", ["pencil", "airbrush"])
 def test_pencil_and_airbrush_are_gathered(mode):
     """Pencil weights as line_gather.pencil (eq. 8.1's cross-section weight at
