@@ -301,10 +301,14 @@ def spread(seed, passes):
     return cur
 
 
-def _spread_kept(profiles, threshold, strong, min_length, levels, passes):
-    """The kept lines' seeds after ``passes`` spreading passes."""
+def _spread_kept(profiles, threshold, strong, min_length, levels, passes, mark=None):
+    """The kept lines' seeds after ``passes`` spreading passes; ``mark``
+    (H, W, > 0), when given, is what a seed carries in place of its height."""
     keep = kept(profiles, threshold, strong, min_length, levels=levels)
-    return spread(seeds(profiles, keep), passes)
+    rx, ry, h = seeds(profiles, keep)
+    if mark is not None:
+        h = np.where(keep, np.asarray(mark, _F32), 0).astype(_F32)
+    return spread((rx, ry, h), passes)
 
 
 def ink(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_length=0.0,
@@ -371,12 +375,9 @@ def airbrush(profiles: Profiles, size=3.0, *, threshold=0.0, strong=0.0, min_len
     point with that width. Before, each pixel gathered its own profile's
     weight, so the airbrush stopped where the profiles end, inside the
     Python stage's splat."""
-    keep = kept(profiles, threshold, strong, min_length, levels=levels)
-    off, dx, dy = _planes(profiles)
-    sig = airbrush_sigma(profiles, sigma_scale, sigma_max)
-    seed = (np.where(keep, off * dx, 0).astype(_F32), np.where(keep, off * dy, 0).astype(_F32),
-            np.where(keep, sig, 0).astype(_F32))
-    seed = spread(seed, spread_passes(size) if passes is None else passes)
+    seed = _spread_kept(profiles, threshold, strong, min_length, levels,
+                        spread_passes(size) if passes is None else passes,
+                        mark=airbrush_sigma(profiles, sigma_scale, sigma_max))
     rx, ry, s = seed
     has = s > 0
     # profile_gathered takes the width from the curvature: give it the one of that width

@@ -278,11 +278,17 @@ def _build_size(scene):
             max(1, int(round(scene.render.resolution_y * f))))
 
 
+def _build_ratio(scene):
+    """The build height (the groups' Reference Height) over the height at 100 %:
+    what turns a size at 100 % into one at the Reference Height."""
+    return _build_size(scene)[1] / float(_height_100(scene))
+
+
 def descriptor_values(scene):
     """(build iterations, build shape (H, W), {input: value}) of the descriptor node."""
     settings = descriptor_frames.DescriptorSettings.from_scene(scene)
     W, H = _build_size(scene)
-    settings.pixel_scale = H / float(_height_100(scene))
+    settings.pixel_scale = _build_ratio(scene)
     steps = settings.iterations_for(H)
     return steps, (H, W), {"Foreshortening": settings.foreshortening, "Iterations": float(steps),
                            "Reference Height": float(H),
@@ -316,7 +322,7 @@ def layer_values(scene, layer):
     """(build params, {input: value}) of one line layer's node."""
     spec = layer.to_spec()
     W, h = _build_size(scene)
-    ratio = h / float(_height_100(scene))
+    ratio = _build_ratio(scene)
     steps = spec.effective_iterations(h, ratio)
     colour = {'RENDER': "render", 'RAMP': "ramp"}.get(layer.color_source, "fixed")
     params = groups.lines_params(layer.kind, layer.samples, steps, colour, layer.mode, (h, W),
@@ -347,7 +353,7 @@ def layer_drivers(scene, layer, index):
     source) and the colours (converted to scene-linear) are not driven: they
     take the value of the frame set-up last synced."""
     ref = layer.to_spec().reference_height
-    ratio = _build_size(scene)[1] / float(_height_100(scene))   # px at 100 % -> at Reference Height
+    ratio = _build_ratio(scene)
     base = "expressive.line_layers[%d]." % index
     return {"Size": (base + "size", ratio), "Opacity": (base + "opacity", 1.0),
             "Threshold": (base + "threshold", ref), "Ramp Low": (base + "threshold", ref),
@@ -821,7 +827,7 @@ def _sync(scene, tree, out, rl):
             _link(tree, d[name], node.inputs[name])
         _link(tree, rl.outputs["Depth"], node.inputs["Depth"])
         _link(tree, rl.outputs["Normal"], node.inputs["Normal"])
-        if uses_noise(scene, layer):
+        if params["noise"]:
             _enable_pass(scene, read_layer(scene, rl), "use_pass_position")
             pos = rl.outputs.get("Position")
             if pos is not None:
